@@ -1,0 +1,200 @@
+"""Obstacles as 2-D superquadrics and the minimum pseudo distance (paper eqs 11-13).
+
+An obstacle k is the set where
+
+    F_k(p) = |x'/h1|^(2m) + |y'/h2|^(2n) <= 1,   (x', y') = R(-yaw_k) (p - c_k(t)),
+
+with centre c_k(t) = c_k + v_k t (moving obstacles), semi-axes h1, h2 > 0 and exponents m, n >= 1.
+A circle of radius R is the case h1 = h2 = R, m = n = 1, and then D = |p - c|^2 / R^2 - 1 is the
+paper's eq 12 exactly. The pseudo distance is D = F - 1: negative inside, zero on the surface,
+positive outside. F is convex for m, n >= 1, so D(p + δ) >= D(p) + ∇D(p)·δ, which the safety
+filter relies on.
+
+Everything is in one frame (map or odom, REP-105) in metres; angles in radians.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+
+# |x'/h| beyond this is clipped before the power: keeps |x|^(2m) finite for any exponent we accept.
+_RATIO_CLIP = 1e3
+
+
+@dataclass(frozen=True)
+class ObstacleSet:
+    """K obstacles as arrays; every field has K rows.
+
+    center: (K, 2) [m] at time t = 0 of the observation; semi_axes: (K, 2) [m];
+    exponents: (K, 2) (m, n) >= 1; yaw: (K,) [rad]; velocity: (K, 2) [m/s].
+    """
+
+    center: FloatArray
+    semi_axes: FloatArray
+    exponents: FloatArray
+    yaw: FloatArray
+    velocity: FloatArray
+
+    def __post_init__(self) -> None:
+        k = self.center.shape[0]
+        for name, shape in (
+            ("center", (k, 2)),
+            ("semi_axes", (k, 2)),
+            ("exponents", (k, 2)),
+            ("yaw", (k,)),
+            ("velocity", (k, 2)),
+        ):
+            arr = getattr(self, name)
+            if arr.shape != shape:
+                raise ValueError(f"ObstacleSet.{name} has shape {arr.shape}, expected {shape}")
+
+    # ---------------------------------------------------------------- constructors
+    @staticmethod
+    def empty() -> "ObstacleSet":
+        z2 = np.zeros((0, 2))
+        return ObstacleSet(z2, z2.copy(), z2.copy(), np.zeros(0), z2.copy())
+
+    @staticmethod
+    def circles(center: ArrayLike, radius: ArrayLike, velocity: ArrayLike | None = None) -> "ObstacleSet":
+        c = np.asarray(center, dtype=float).reshape(-1, 2)
+        r = np.broadcast_to(np.asarray(radius, dtype=float), (c.shape[0],))
+        v = np.zeros_like(c) if velocity is None else np.asarray(velocity, dtype=float).reshape(-1, 2)
+        return ObstacleSet(
+            center=c,
+            semi_axes=np.stack([r, r], axis=1),
+            exponents=np.ones_like(c),
+            yaw=np.zeros(c.shape[0]),
+            velocity=v,
+        )
+
+    @staticmethod
+    def superquadrics(
+        center: ArrayLike,
+        semi_axes: ArrayLike,
+        exponents: ArrayLike,
+        yaw: ArrayLike = 0.0,
+        velocity: ArrayLike | None = None,
+    ) -> "ObstacleSet":
+        c = np.asarray(center, dtype=float).reshape(-1, 2)
+        k = c.shape[0]
+        h = np.asarray(semi_axes, dtype=float).reshape(k, 2)
+        e = np.asarray(exponents, dtype=float).reshape(k, 2)
+        if np.any(h <= 0):
+            raise ValueError("superquadric semi-axes must be > 0")
+        if np.any(e < 1):
+            raise ValueError("superquadric exponents m, n must be >= 1")
+        y = np.broadcast_to(np.asarray(yaw, dtype=float), (k,)).copy()
+        v = np.zeros_like(c) if velocity is None else np.asarray(velocity, dtype=float).reshape(k, 2)
+        return ObstacleSet(c, h, e, y, v)
+
+    @staticmethod
+    def concat(sets: "list[ObstacleSet]") -> "ObstacleSet":
+        if not sets:
+            return ObstacleSet.empty()
+        return ObstacleSet(
+            *(np.concatenate([getattr(s, f) for s in sets]) for f in ("center", "semi_axes", "exponents", "yaw", "velocity"))
+        )
+
+    # ---------------------------------------------------------------- views
+    def __len__(self) -> int:
+        return int(self.center.shape[0])
+
+    def subset(self, index: ArrayLike) -> "ObstacleSet":
+        i = np.asarray(index)
+        return ObstacleSet(self.center[i], self.semi_axes[i], self.exponents[i], self.yaw[i], self.velocity[i])
+
+    def inflated(self, margin: float) -> "ObstacleSet":
+        """Grow every semi-axis by margin [m] (robot radius + safety margin).
+
+        For a circle this is exact (R = r_obs + r_link, eq 12). For a superquadric the shape with
+        semi-axes h + margin contains the Minkowski sum with a disc of that radius (tested).
+        """
+        return ObstacleSet(self.center, self.semi_axes + margin, self.exponents, self.yaw, self.velocity)
+
+    def at(self, t: float) -> "ObstacleSet":
+        """The set with centres moved to time t [s] (constant velocity)."""
+        return ObstacleSet(self.center + self.velocity * t, self.semi_axes, self.exponents, self.yaw, self.velocity)
+
+    @property
+    def bounding_radius(self) -> FloatArray:
+        """(K,) radius of a circle around each obstacle's centre that contains it [m]."""
+        # |x/h1|^(2m) <= 1 implies |x| <= h1, so the box of semi-axes bounds the shape.
+        return np.hypot(self.semi_axes[:, 0], self.semi_axes[:, 1])
+
+    def is_finite(self) -> bool:
+        return bool(
+            np.all(np.isfinite(self.center))
+            and np.all(np.isfinite(self.semi_axes))
+            and np.all(np.isfinite(self.exponents))
+            and np.all(np.isfinite(self.yaw))
+            and np.all(np.isfinite(self.velocity))
+        )
+
+
+def _local_ratios(points: FloatArray, obs: ObstacleSet, times: FloatArray | None):
+    """Points in each obstacle's frame divided by the semi-axes: (..., K, 2), plus cos/sin of yaw."""
+    c = obs.center
+    if times is not None:
+        # points (..., 2), times broadcast to points[..., 0] -> centres (..., K, 2)
+        c = c + obs.velocity * np.asarray(times, dtype=float)[..., None, None]
+    rel = points[..., None, :] - c
+    cos, sin = np.cos(obs.yaw), np.sin(obs.yaw)
+    xl = cos * rel[..., 0] + sin * rel[..., 1]
+    yl = -sin * rel[..., 0] + cos * rel[..., 1]
+    u = np.clip(xl / obs.semi_axes[:, 0], -_RATIO_CLIP, _RATIO_CLIP)
+    w = np.clip(yl / obs.semi_axes[:, 1], -_RATIO_CLIP, _RATIO_CLIP)
+    return u, w, cos, sin
+
+
+def pseudo_distance(points: ArrayLike, obs: ObstacleSet, times: ArrayLike | None = None) -> FloatArray:
+    """Pseudo distance D of every point to every obstacle: shape (..., K).
+
+    points: (..., 2) [m]. times: optional, broadcastable to points[..., 0] [s]; obstacles are moved
+    to c + v t for each point's time (moving obstacles along a rollout).
+    """
+    p = np.asarray(points, dtype=float)
+    u, w, _, _ = _local_ratios(p, obs, None if times is None else np.asarray(times, dtype=float))
+    m2 = 2.0 * obs.exponents[:, 0]
+    n2 = 2.0 * obs.exponents[:, 1]
+    return np.abs(u) ** m2 + np.abs(w) ** n2 - 1.0
+
+
+def pseudo_distance_and_gradient(
+    points: ArrayLike, obs: ObstacleSet, times: ArrayLike | None = None
+) -> tuple[FloatArray, FloatArray]:
+    """D (..., K) and its gradient with respect to the point, ∇D (..., K, 2) [1/m]."""
+    p = np.asarray(points, dtype=float)
+    u, w, cos, sin = _local_ratios(p, obs, None if times is None else np.asarray(times, dtype=float))
+    m2 = 2.0 * obs.exponents[:, 0]
+    n2 = 2.0 * obs.exponents[:, 1]
+    au, aw = np.abs(u), np.abs(w)
+    d = au**m2 + aw**n2 - 1.0
+    # d|u|^(2m)/dx' = 2m |u|^(2m-1) sign(u) / h1
+    gx = m2 * au ** (m2 - 1.0) * np.sign(u) / obs.semi_axes[:, 0]
+    gy = n2 * aw ** (n2 - 1.0) * np.sign(w) / obs.semi_axes[:, 1]
+    # back to the world frame: ∇_p = R(yaw) ∇_local
+    grad = np.stack([cos * gx - sin * gy, sin * gx + cos * gy], axis=-1)
+    return d, grad
+
+
+def min_pseudo_distance(points: ArrayLike, obs: ObstacleSet, times: ArrayLike | None = None) -> FloatArray:
+    """H = min over obstacles of D, shape (...,) (eq 13). +inf with no obstacles."""
+    p = np.asarray(points, dtype=float)
+    if len(obs) == 0:
+        return np.full(p.shape[:-1], np.inf)
+    return pseudo_distance(p, obs, times).min(axis=-1)
+
+
+def near(obs: ObstacleSet, point: ArrayLike, radius: float, horizon: float = 0.0) -> ObstacleSet:
+    """The obstacles whose bounding circle, anywhere within horizon [s], comes within radius of point."""
+    if len(obs) == 0:
+        return obs
+    p = np.asarray(point, dtype=float)[:2]
+    reach = radius + obs.bounding_radius + np.hypot(obs.velocity[:, 0], obs.velocity[:, 1]) * horizon
+    keep = np.hypot(*(obs.center - p).T) <= reach
+    return obs.subset(np.flatnonzero(keep))

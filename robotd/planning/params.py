@@ -1,0 +1,166 @@
+"""Parameters of the robot and of every planning stage, validated.
+
+All values are SI (m, s, rad) and follow REP-103. Each model rejects unknown keys, so a typo
+in a configuration file is an error that names the key rather than a silently ignored default.
+Defaults are the paper's where it gives them (table 1, section 3) and the robot of section 5.1.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+
+class _Params(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class RobotParams(_Params):
+    """Geometry and limits of the differential-drive robot (paper section 5.1)."""
+
+    wheel_radius: float = Field(0.18, gt=0, description="wheel radius [m]")
+    track_width: float = Field(0.40, gt=0, description="distance between the wheel contact points [m] (2d)")
+    length: float = Field(0.75, gt=0, description="footprint length along x [m], centred on the pose")
+    width: float = Field(0.40, gt=0, description="footprint width along y [m], centred on the pose")
+    v_max: float = Field(0.5, gt=0, description="top linear speed [m/s]")
+    v_min: float = Field(0.0, le=0, description="lowest linear speed [m/s]; negative allows reversing")
+    omega_max: float = Field(1.5, gt=0, description="top yaw rate [rad/s]")
+    wheel_speed_max: float = Field(0.5, gt=0, description="top wheel rim speed [m/s]")
+    accel_max: float = Field(1.0, gt=0, description="linear acceleration limit [m/s^2]")
+    decel_max: float = Field(1.0, gt=0, description="linear braking limit [m/s^2]")
+    alpha_max: float = Field(3.0, gt=0, description="yaw acceleration limit [rad/s^2]")
+    wheel_accel_max: float = Field(1.5, gt=0, description="wheel rim acceleration limit [m/s^2]")
+    body_circles: int = Field(3, ge=1, le=8, description="circles along x that cover the footprint")
+    safety_margin: float = Field(
+        0.06, ge=0, description="added to every inflated obstacle [m]; the paper: 10-20 % of the robot radius"
+    )
+
+    @property
+    def half_track(self) -> float:
+        """d of the paper: wheel to chassis centre [m]."""
+        return 0.5 * self.track_width
+
+    @property
+    def circle_offsets(self) -> tuple[float, ...]:
+        """x of each covering circle's centre in base_link [m]."""
+        k = self.body_circles
+        seg = self.length / k
+        return tuple(-0.5 * self.length + seg * (i + 0.5) for i in range(k))
+
+    @property
+    def circle_radius(self) -> float:
+        """Radius of each covering circle [m]: covers its slice of the rectangle."""
+        return math.hypot(0.5 * self.length / self.body_circles, 0.5 * self.width)
+
+    @property
+    def circumscribed_radius(self) -> float:
+        return math.hypot(0.5 * self.length, 0.5 * self.width)
+
+    @property
+    def inflation(self) -> float:
+        """r_link + safety margin: what each obstacle is inflated by for the body circles [m]."""
+        return self.circle_radius + self.safety_margin
+
+
+class DWAParams(_Params):
+    """Dynamic window (paper section 3, eqs 8-10) and its scoring."""
+
+    v_resolution: float = Field(0.1, gt=0, description="linear speed sampling step [m/s]")
+    omega_resolution: float = Field(0.05, gt=0, description="yaw rate sampling step [rad/s]")
+    window_time: float = Field(0.1, gt=0, description="Δt of eq 9: one control period [s]")
+    horizon: float = Field(3.0, gt=0, description="rollout length of each candidate [s]")
+    rollout_dt: float = Field(0.2, gt=0, description="rollout sampling step [s]")
+    obstacle_range: float = Field(4.0, gt=0, description="obstacles farther than horizon reach + this are ignored [m]")
+    w_path: float = Field(4.0, ge=0, description="weight of the distance to the global path")
+    w_progress: float = Field(2.0, ge=0, description="weight of the progress along the path / to the goal")
+    w_heading: float = Field(0.6, ge=0, description="weight of the heading error to the path tangent")
+    w_clearance: float = Field(0.4, ge=0, description="weight of the minimum pseudo distance")
+    w_speed: float = Field(0.4, ge=0, description="weight of the forward speed")
+    w_smooth: float = Field(0.3, ge=0, description="weight of the change of command")
+    clearance_cap: float = Field(3.0, gt=0, description="pseudo distances above this score as this")
+
+    @model_validator(mode="after")
+    def _check(self) -> "DWAParams":
+        if self.rollout_dt > self.horizon:
+            raise ValueError(f"rollout_dt ({self.rollout_dt}) must not exceed horizon ({self.horizon})")
+        return self
+
+
+class ClassicDWAParams(_Params):
+    """Textbook DWA objective (Fox, Burgard, Thrun 1997): heading + clearance + velocity."""
+
+    w_heading: float = Field(0.8, ge=0)
+    w_clearance: float = Field(0.2, ge=0)
+    w_velocity: float = Field(0.1, ge=0)
+    clearance_cap: float = Field(2.0, gt=0, description="metric clearance above this scores as this [m]")
+
+
+class MPAParams(_Params):
+    """Marine predators algorithm settings (paper table 1; reference MPA.m)."""
+
+    variant: Literal["original", "improved"] = "improved"
+    population: int = Field(50, ge=4)
+    iterations: int = Field(60, ge=1)
+    fads: float = Field(0.1, ge=0, le=1, description="FADs probability (0.2 in the reference code)")
+    p: float = Field(0.5, gt=0, description="step size control factor P")
+
+
+class GlobalPlannerParams(_Params):
+    """Waypoint path optimised by MPA (the improved one by default)."""
+
+    waypoints: int = Field(5, ge=1, le=20, description="free control points between start and goal")
+    mpa: MPAParams = MPAParams(population=50, iterations=120)
+    restarts: int = Field(2, ge=0, description="extra cold MPA runs when the warm run is not collision-free")
+    samples_per_metre: float = Field(5.0, gt=0)
+    grid_resolution: float = Field(0.1, gt=0, description="cell of the H raster used in the fitness [m]")
+    clearance: float = Field(0.15, ge=0, description="extra inflation for the global path beyond the body circles [m]")
+    w_collision: float = Field(1000.0, gt=0, description="penalty per metre of path inside an inflated obstacle")
+    w_turn: float = Field(0.5, ge=0, description="penalty per radian of heading change [m/rad]")
+    w_proximity: float = Field(1.0, ge=0, description="penalty for pseudo distance below proximity_threshold")
+    proximity_threshold: float = Field(0.5, ge=0)
+    time_budget: float = Field(0.5, gt=0, description="wall-clock budget of one plan [s] (anytime)")
+    replan_period: float = Field(5.0, gt=0, description="re-plan at least this often while navigating [s]")
+    replan_deviation: float = Field(0.6, gt=0, description="re-plan when the robot is this far from the path [m]")
+    max_failures: int = Field(4, ge=1, description="consecutive failed plans before the goal is declared unreachable")
+
+
+class LocalPlannerParams(_Params):
+    """MPA refinement of the best DWA command inside the window."""
+
+    refine: bool = True
+    segments: int = Field(1, ge=1, le=3, description="commands in the refined sequence (1 = a single (v, ω))")
+    mpa: MPAParams = MPAParams(population=12, iterations=8)
+    lookahead: float = Field(1.0, gt=0, description="carrot distance along the global path [m]")
+
+
+class SafetyFilterParams(_Params):
+    """Sigmoid scaling (eq 15) and the OSQP quadratic program over the wheel speeds."""
+
+    enabled: bool = True
+    d0: float = Field(0.8, gt=0, description="pseudo-distance alert threshold d0 (table 1: 0.8)")
+    a: float = Field(2.0, gt=0, description="sigmoid curvature a (table 1)")
+    escape_speed: float = Field(
+        1.5, gt=0, description="v_max of eq 15 [m/s] (table 1: 1.5; clamped to the robot's wheel limits)"
+    )
+    gamma: float = Field(2.0, gt=0, description="pseudo distance may fall at most at rate gamma * D [1/s]")
+    max_constraints: int = Field(12, ge=1, description="nearest (point, obstacle) pairs constrained")
+    w_escape: float = Field(0.3, ge=0, description="weight of the ξ∇H escape push in the QP objective")
+    max_iter: int = Field(200, ge=10)
+    eps: float = Field(1e-5, gt=0)
+
+
+class ControllerParams(_Params):
+    """Everything the controller needs; the daemon's [planning] section."""
+
+    planner: Literal["classic-dwa", "dwa-mpa", "dwa-impa"] = "dwa-impa"
+    control_period: float = Field(0.1, gt=0, description="control step [s] (10 Hz)")
+    robot: RobotParams = RobotParams()
+    dwa: DWAParams = DWAParams()
+    classic: ClassicDWAParams = ClassicDWAParams()
+    global_planner: GlobalPlannerParams = GlobalPlannerParams()
+    local: LocalPlannerParams = LocalPlannerParams()
+    safety: SafetyFilterParams = SafetyFilterParams()
+    goal_tolerance: float = Field(0.3, gt=0, description="default goal tolerance [m]")
+    seed: int = Field(0, ge=0, description="seed of the controller's random generator")
