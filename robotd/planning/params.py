@@ -111,9 +111,9 @@ class GlobalPlannerParams(_Params):
     """Waypoint path optimised by MPA (the improved one by default)."""
 
     waypoints: int = Field(5, ge=1, le=20, description="free control points between start and goal")
-    mpa: MPAParams = MPAParams(population=50, iterations=120)
+    mpa: MPAParams = MPAParams(population=50, iterations=60)
     restarts: int = Field(2, ge=0, description="extra cold MPA runs when the warm run is not collision-free")
-    samples_per_metre: float = Field(5.0, gt=0)
+    samples_per_metre: float = Field(4.0, gt=0)
     grid_resolution: float = Field(0.1, gt=0, description="cell of the H raster used in the fitness [m]")
     clearance: float = Field(0.15, ge=0, description="extra inflation for the global path beyond the body circles [m]")
     w_collision: float = Field(1000.0, gt=0, description="penalty per metre of path inside an inflated obstacle")

@@ -1,0 +1,191 @@
+"""Global path: a clamped cubic B-spline from the robot to the goal whose free control points are
+optimised by the marine predators algorithm (the improved variant by default).
+
+Fitness of a candidate (all candidates at once, vectorised over the population):
+
+    length + w_collision * (metres of path with H < 0) * (1 + depth) + w_turn * heading change
+           + w_proximity * ∫ max(0, threshold - H) ds
+
+with H the minimum pseudo distance of the obstacles inflated by the body-circle radius, the safety
+margin and an extra global clearance, read from a raster (clearance_map). The returned path is
+checked against the exact pseudo distance of the obstacles inflated without the extra clearance.
+The computation is anytime: it stops at its wall-clock budget and returns the best path so far.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from . import path as pathlib
+from .clearance_map import ClearanceMap, build_clearance_map
+from .mpa import minimize
+from .obstacles import FloatArray, ObstacleSet, min_pseudo_distance
+from .params import GlobalPlannerParams, RobotParams
+
+Bounds = tuple[tuple[float, float], tuple[float, float]]
+
+
+@dataclass
+class GlobalPlan:
+    """path: (P, 2) densely sampled curve [m]; control: (K+2, 2) control points incl. start and goal."""
+
+    path: FloatArray
+    control: FloatArray
+    length: float
+    collision_free: bool
+    fitness: float
+    min_pseudo_distance: float
+    history: list[float] = field(default_factory=list)
+    iterations: int = 0
+    evaluations: int = 0
+    wall_s: float = 0.0
+    reason: str = ""
+
+
+class GlobalPlanner:
+    """Plans with `params.mpa` (variant, population, iterations) for the robot's geometry."""
+
+    def __init__(self, params: GlobalPlannerParams, robot: RobotParams):
+        self.params = params
+        self.robot = robot
+
+    def plan(
+        self,
+        start: ArrayLike,
+        goal: ArrayLike,
+        obstacles: ObstacleSet,
+        bounds: Bounds,
+        rng: np.random.Generator,
+        warm_start: GlobalPlan | None = None,
+    ) -> GlobalPlan:
+        """Plan from start (2,) to goal (2,) among true-size obstacles inside bounds ((xmin, ymin), (xmax, ymax))."""
+        t0 = time.perf_counter()
+        prm, robot = self.params, self.robot
+        start = np.asarray(start, dtype=float)[:2]
+        goal = np.asarray(goal, dtype=float)[:2]
+        exact = obstacles.inflated(robot.inflation)
+        planning = obstacles.inflated(robot.inflation + prm.clearance)
+        wall = robot.inflation
+        lo = np.array(bounds[0], dtype=float) + wall
+        hi = np.array(bounds[1], dtype=float) - wall
+
+        if np.any(goal < lo) or np.any(goal > hi):
+            return self._failed(start, goal, t0, "goal outside the workspace (with the robot's radius)")
+        if len(exact) and min_pseudo_distance(goal, exact) < 0:
+            return self._failed(start, goal, t0, "goal inside an obstacle (with the robot's radius)")
+
+        cmap = build_clearance_map(planning, np.array(bounds[0]), np.array(bounds[1]), prm.grid_resolution)
+        k = prm.waypoints
+        straight = float(np.linalg.norm(goal - start))
+        n_samples = int(np.clip(prm.samples_per_metre * 1.6 * straight, 40, 600))
+        basis = pathlib.bspline_basis(k + 2, n_samples)
+        # Samples near the start are forgiven when the robot already stands inside the clearance band.
+        start_inside = cmap.lookup(start) < 0
+        forgive = np.linspace(0, 1, n_samples) * 1.6 * straight < 0.6 if start_inside else None
+
+        # The fixed end points' share of every curve, then one matrix product for the free points.
+        ends = basis[:, :1] * start + basis[:, -1:] * goal  # (S, 2)
+        inner = np.ascontiguousarray(basis[:, 1:-1])  # (S, K)
+
+        def curves(x: FloatArray) -> FloatArray:
+            n = x.shape[0]
+            free = x.reshape(n, k, 2).transpose(1, 0, 2).reshape(k, 2 * n)  # (K, N*2)
+            return (inner @ free).reshape(-1, n, 2).transpose(1, 0, 2) + ends
+
+        def fitness(x: FloatArray) -> FloatArray:
+            return _path_cost(curves(x), cmap, prm, forgive)
+
+        lower = np.tile(lo, k)
+        upper = np.tile(hi, k)
+        seeds = [np.linspace(start, goal, k + 2)[1:-1].ravel()]
+        if warm_start is not None and warm_start.control.shape == (k + 2, 2):
+            seeds.insert(0, np.clip(warm_start.control[1:-1].ravel(), lower, upper))
+        elif warm_start is not None and len(warm_start.path) >= 2:
+            s = pathlib.arc_length(warm_start.path)
+            pts = pathlib.point_at(warm_start.path, np.linspace(0, s[-1], k + 2)[1:-1], s)
+            seeds.insert(0, np.clip(pts.ravel(), lower, upper))
+
+        best = None
+        history: list[float] = []
+        iterations = evaluations = 0
+        for attempt in range(1 + prm.restarts):
+            remaining = prm.time_budget - (time.perf_counter() - t0)
+            if attempt > 0 and remaining <= 0:
+                break
+            res = minimize(
+                fitness,
+                lower,
+                upper,
+                population=prm.mpa.population,
+                iterations=prm.mpa.iterations,
+                variant=prm.mpa.variant,
+                fads=prm.mpa.fads,
+                p=prm.mpa.p,
+                rng=rng,
+                initial=np.array(seeds) if attempt == 0 else None,
+                time_budget=max(remaining, 1e-3),
+            )
+            history.extend(res.history)
+            iterations += res.iterations
+            evaluations += res.evaluations
+            if best is None or res.best_f < best.best_f:
+                best = res
+            curve = curves(best.best_x[None])[0]
+            if min_pseudo_distance(curve, exact).min(initial=np.inf) >= 0 or len(exact) == 0:
+                break
+
+        assert best is not None
+        curve = curves(best.best_x[None])[0]
+        h = min_pseudo_distance(curve, exact) if len(exact) else np.full(len(curve), np.inf)
+        if start_inside and forgive is not None:
+            h = np.where(forgive, np.inf, h)
+        h_min = float(h.min())
+        ok = bool(h_min >= 0.0)
+        return GlobalPlan(
+            path=curve,
+            control=np.concatenate([start[None], best.best_x.reshape(k, 2), goal[None]]),
+            length=float(pathlib.length(curve)),
+            collision_free=ok,
+            fitness=float(best.best_f),
+            min_pseudo_distance=h_min,
+            history=history,
+            iterations=iterations,
+            evaluations=evaluations,
+            wall_s=time.perf_counter() - t0,
+            reason="" if ok else "no collision-free path found within the budget",
+        )
+
+    def _failed(self, start: FloatArray, goal: FloatArray, t0: float, reason: str) -> GlobalPlan:
+        line = np.stack([start, goal])
+        return GlobalPlan(
+            path=line,
+            control=line,
+            length=float(np.linalg.norm(goal - start)),
+            collision_free=False,
+            fitness=math.inf,
+            min_pseudo_distance=-math.inf,
+            wall_s=time.perf_counter() - t0,
+            reason=reason,
+        )
+
+
+def _path_cost(
+    curves: FloatArray, cmap: ClearanceMap, prm: GlobalPlannerParams, forgive: FloatArray | None
+) -> FloatArray:
+    """Fitness of (N, S, 2) sampled curves, (N,)."""
+    d = np.diff(curves, axis=1)  # (N, S-1, 2)
+    seg = np.hypot(d[..., 0], d[..., 1])
+    h = cmap.lookup(curves[:, :-1] + 0.5 * d)
+    if forgive is not None:
+        h = np.where(forgive[1:], cmap.cap, h)
+    collision = (seg * np.clip(-h, 0.0, None) + seg * (h < 0)).sum(axis=1)
+    proximity = (seg * np.clip(prm.proximity_threshold - h, 0.0, None)).sum(axis=1)
+    heading = np.arctan2(d[..., 1], d[..., 0])
+    dh = np.diff(heading, axis=1)
+    turn = np.abs((dh + np.pi) % (2 * np.pi) - np.pi).sum(axis=1)
+    return seg.sum(axis=1) + prm.w_collision * collision + prm.w_turn * turn + prm.w_proximity * proximity
