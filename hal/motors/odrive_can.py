@@ -1,0 +1,430 @@
+"""Two ODrive axes over CAN Simple on any python-can bus: the robot's wheel motors.
+
+Frames are read by one `can.Notifier` attached to the asyncio loop (``loop.add_reader`` on
+buses with a file descriptor such as socketcan, a reader thread handing frames to the loop
+otherwise). Every received frame goes through `hal.motors.odrive_protocol.decode`; anything
+that is not a valid device message for our two nodes is counted in `health` and dropped:
+
+=========================  ====================================================================
+counter                    what
+=========================  ====================================================================
+heartbeats, encoder_frames good device frames from our nodes
+malformed                  bad frames for our nodes (also per kind: ``malformed.wrong_length``,
+                           ``malformed.non_finite``, ``malformed.unknown_command``,
+                           ``malformed.unexpected_remote``)
+other_node_frames          frames for node ids that are not ours (ignored)
+other_host_frames          host-side frames for our nodes from another host (ignored)
+foreign_frames             29-bit ids (not CAN Simple); bus_error_frames: CAN error frames
+heartbeat_lost             transitions of a node into heartbeat loss
+send_errors                frames the bus refused; bad_command, command_clamped: command()
+listener_errors            exceptions in the frame handler (a bug; the frame is dropped)
+=========================  ====================================================================
+
+The health fault names, per wheel, heartbeat loss, axis errors by name and (while active) an
+axis that is not in closed-loop control; health is stale when an encoder stream is older than
+`encoder_staleness`.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import can
+
+from .base import (
+    WHEELS,
+    MotorBusError,
+    MotorDriver,
+    MotorsState,
+    MotorStateError,
+    MotorTimeoutError,
+    Wheel,
+    WheelState,
+)
+from .config import MotorsConfig
+from .odrive_protocol import (
+    AxisState,
+    BusVoltageCurrent,
+    ClearErrors,
+    Cmd,
+    ControlMode,
+    EncoderEstimates,
+    Estop,
+    GetRequest,
+    Heartbeat,
+    InputMode,
+    MalformedFrame,
+    Message,
+    SetAxisState,
+    SetControllerMode,
+    SetInputVel,
+    SetLimits,
+    axis_error_names,
+    axis_state_name,
+    decode,
+    encode,
+)
+
+log = logging.getLogger(__name__)
+
+_INPUT_MODES = {"passthrough": InputMode.PASSTHROUGH, "vel_ramp": InputMode.VEL_RAMP}
+_NOTIFIER_POLL_S = 0.05
+
+
+@dataclass
+class _AxisTrack:
+    """What the driver last heard from one node (motor units, monotonic times)."""
+
+    node_id: int
+    heartbeat: Heartbeat | None = None
+    heartbeat_time: float | None = None
+    heartbeat_seq: int = 0
+    position_turns: float | None = None
+    velocity_turns: float | None = None
+    encoder_time: float | None = None
+    bus_voltage: float | None = None
+    bus_current: float | None = None
+    bus_seq: int = 0
+    heartbeat_lost: bool = False
+
+
+def _age(now: float, then: float | None) -> float:
+    return math.inf if then is None else now - then
+
+
+class OdriveCanMotors(MotorDriver):
+    """The ODrive CAN Simple backend.
+
+    bus: an already open python-can bus to use instead of opening config.interface/channel
+    (tests inject a ``virtual`` bus); the driver does not shut an injected bus down.
+    clock: monotonic time source [s].
+    """
+
+    def __init__(
+        self,
+        config: MotorsConfig,
+        *,
+        bus: can.BusABC | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        super().__init__(config)
+        self._injected_bus = bus
+        self._bus: can.BusABC | None = None
+        self._notifier: can.Notifier | None = None
+        self._monitor: asyncio.Task[None] | None = None
+        self._clock = clock
+        self._news = asyncio.Event()
+        self._tracks = {wheel: _AxisTrack(node) for wheel, node in zip(WHEELS, config.node_ids, strict=True)}
+        self._wheel_by_node = {node: wheel for wheel, node in zip(WHEELS, config.node_ids, strict=True)}
+        self._last_send_error: tuple[float, str] | None = None
+
+    # --- hooks of the lifecycle -------------------------------------------------------------
+
+    async def _configure(self) -> None:
+        loop = asyncio.get_running_loop()
+        self._news = asyncio.Event()
+        self._tracks = {wheel: _AxisTrack(track.node_id) for wheel, track in self._tracks.items()}
+        self._bus = self._injected_bus if self._injected_bus is not None else self._open_bus()
+        try:
+            self._notifier = can.Notifier(self._bus, [self._on_frame], timeout=_NOTIFIER_POLL_S, loop=loop)
+        except ValueError as exc:
+            self._close_bus()
+            raise MotorBusError(f"cannot read the bus: {exc}") from exc
+        self._monitor = loop.create_task(self._monitor_loop(), name="motors-health")
+        try:
+            await self._wait_until(
+                lambda: all(t.heartbeat is not None for t in self._tracks.values()),
+                self.config.startup_timeout,
+                lambda: "no heartbeat from "
+                + ", ".join(f"{w} (node {t.node_id})" for w, t in self._tracks.items() if t.heartbeat is None)
+                + f" within {self.config.startup_timeout} s on {self._bus_name()}",
+            )
+            for track in self._tracks.values():
+                assert track.heartbeat is not None
+                if track.heartbeat.axis_state == AxisState.CLOSED_LOOP_CONTROL:
+                    self.health.count("idled_at_configure")
+                    self._send(track.node_id, SetInputVel(0.0, 0.0))
+                    self._send(track.node_id, SetAxisState(AxisState.IDLE))
+            vel_limit = self.config.transmission.rim_limit_to_motor(self.config.velocity_limit)
+            mode = SetControllerMode(ControlMode.VELOCITY_CONTROL, _INPUT_MODES[self.config.input_mode])
+            for track in self._tracks.values():
+                self._send(track.node_id, mode)
+                self._send(track.node_id, SetLimits(vel_limit, self.config.current_limit))
+                self._send(track.node_id, SetInputVel(0.0, 0.0))
+        except BaseException:
+            await self._close()
+            raise
+
+    async def _arm(self) -> None:
+        for track in self._tracks.values():
+            self._send(track.node_id, ClearErrors())
+            self._send(track.node_id, SetInputVel(0.0, 0.0))
+        seen = {wheel: track.heartbeat_seq for wheel, track in self._tracks.items()}
+        for track in self._tracks.values():
+            self._send(track.node_id, SetAxisState(AxisState.CLOSED_LOOP_CONTROL))
+        try:
+            await self._wait_for_axis_state(AxisState.CLOSED_LOOP_CONTROL, seen, require_no_error=True)
+        except MotorTimeoutError:
+            self._idle_all_best_effort()
+            raise
+
+    async def _disarm(self) -> None:
+        seen = {wheel: track.heartbeat_seq for wheel, track in self._tracks.items()}
+        self._idle_all_best_effort()
+        await self._wait_for_axis_state(AxisState.IDLE, seen, require_no_error=False)
+
+    def _send_velocity(self, left: float, right: float) -> None:
+        motor = self.config.transmission.rim_speed_to_motor((left, right))
+        for track, velocity in zip(self._tracks.values(), motor, strict=True):
+            self._try_send(track.node_id, SetInputVel(float(velocity), 0.0))
+
+    def _send_estop(self) -> None:
+        for track in self._tracks.values():
+            self._try_send(track.node_id, Estop())
+
+    async def _shutdown(self, was_active: bool) -> None:
+        if was_active:
+            self._idle_all_best_effort()
+        await self._close()
+
+    # --- public extras ----------------------------------------------------------------------
+
+    async def read_bus_voltage_current(self, wheel: Wheel) -> tuple[float, float]:
+        """Ask one axis for its DC bus voltage [V] and current [A] (Get_Bus_Voltage_Current)."""
+        self._require("inactive", "active", action="read_bus_voltage_current()")
+        track = self._tracks[wheel]
+        seen = track.bus_seq
+        self._send(track.node_id, GetRequest(Cmd.GET_BUS_VOLTAGE_CURRENT))
+        await self._wait_until(
+            lambda: track.bus_seq > seen,
+            self.config.state_timeout,
+            lambda: f"no bus voltage/current answer from {wheel} (node {track.node_id})",
+        )
+        assert track.bus_voltage is not None and track.bus_current is not None
+        return track.bus_voltage, track.bus_current
+
+    def state(self) -> MotorsState:
+        now = self._clock()
+        self._evaluate_health(now)
+        wheels = self._wheel_states(now)
+        return MotorsState(
+            lifecycle=self.lifecycle,
+            left=wheels[0],
+            right=wheels[1],
+            command=self._command,
+            health=self.health.snapshot(now),
+        )
+
+    # --- receiving --------------------------------------------------------------------------
+
+    def _on_frame(self, frame: can.Message) -> None:
+        try:
+            self._handle_frame(frame)
+        except Exception:  # a bug must not stop the reader; the frame is dropped and counted
+            self.health.count("listener_errors")
+            log.exception("motors: frame handler failed on %s", frame)
+
+    def _handle_frame(self, frame: can.Message) -> None:
+        now = self._clock()
+        try:
+            decoded = decode(frame)
+        except MalformedFrame as bad:
+            if bad.kind == "error_frame":
+                self.health.count("bus_error_frames")
+            elif bad.kind == "extended_id":
+                self.health.count("foreign_frames")
+            elif bad.node_id not in self._wheel_by_node:
+                self.health.count("other_node_frames")
+            else:
+                self.health.count("malformed")
+                self.health.count(f"malformed.{bad.kind}")
+            return
+        wheel = self._wheel_by_node.get(decoded.node_id)
+        if wheel is None:
+            self.health.count("other_node_frames")
+            return
+        message = decoded.message
+        if message.SENDER != "device":
+            self.health.count("other_host_frames")
+            return
+        track = self._tracks[wheel]
+        if isinstance(message, Heartbeat):
+            self.health.count("heartbeats")
+            track.heartbeat = message
+            track.heartbeat_time = now
+            track.heartbeat_seq += 1
+            self._evaluate_health(now)
+        elif isinstance(message, EncoderEstimates):
+            self.health.count("encoder_frames")
+            track.position_turns = message.position
+            track.velocity_turns = message.velocity
+            track.encoder_time = now
+            if all(_age(now, t.encoder_time) <= self.config.encoder_staleness for t in self._tracks.values()):
+                self.health.mark_update(now)
+        elif isinstance(message, BusVoltageCurrent):
+            track.bus_voltage = message.voltage
+            track.bus_current = message.current
+            track.bus_seq += 1
+        self._notify()
+
+    # --- health -----------------------------------------------------------------------------
+
+    async def _monitor_loop(self) -> None:
+        period = 0.5 * min(self.config.heartbeat_timeout, self.config.encoder_staleness)
+        while True:
+            await asyncio.sleep(period)
+            self._evaluate_health(self._clock())
+
+    def _evaluate_health(self, now: float) -> None:
+        if self.lifecycle not in ("inactive", "active"):
+            return
+        reasons: list[str] = []
+        for wheel, track in self._tracks.items():
+            age = _age(now, track.heartbeat_time)
+            if age > self.config.heartbeat_timeout:
+                if not track.heartbeat_lost:
+                    track.heartbeat_lost = True
+                    self.health.count("heartbeat_lost")
+                heard = "never heard" if age == math.inf else f"silent for {age:.2f} s"
+                reasons.append(f"heartbeat lost: {wheel} (node {track.node_id}) {heard}")
+                continue
+            track.heartbeat_lost = False
+            assert track.heartbeat is not None
+            if track.heartbeat.axis_error:
+                names = ", ".join(axis_error_names(track.heartbeat.axis_error, self.config.watchdog_error_bit))
+                reasons.append(f"{wheel} axis error: {names}")
+            elif self.lifecycle == "active" and track.heartbeat.axis_state != AxisState.CLOSED_LOOP_CONTROL:
+                reasons.append(f"{wheel} axis not armed: {axis_state_name(track.heartbeat.axis_state)}")
+        if self._last_send_error is not None and now - self._last_send_error[0] <= self.config.heartbeat_timeout:
+            reasons.append(f"send failing: {self._last_send_error[1]}")
+        if reasons:
+            self.health.set_fault("; ".join(reasons))
+        else:
+            self.health.clear_fault()
+
+    def _wheel_states(self, now: float) -> list[WheelState]:
+        tracks = [self._tracks[wheel] for wheel in WHEELS]
+        transmission = self.config.transmission
+        nan = math.nan
+        positions = transmission.motor_to_wheel_angle([nan if t.position_turns is None else t.position_turns for t in tracks])
+        velocities = transmission.motor_to_rim_speed([nan if t.velocity_turns is None else t.velocity_turns for t in tracks])
+        states = []
+        for track, position, velocity in zip(tracks, positions, velocities, strict=True):
+            heartbeat = track.heartbeat
+            error = heartbeat.axis_error if heartbeat else 0
+            states.append(
+                WheelState(
+                    node_id=track.node_id,
+                    position=None if math.isnan(position) else float(position),
+                    velocity=None if math.isnan(velocity) else float(velocity),
+                    axis_state=axis_state_name(heartbeat.axis_state) if heartbeat else "UNKNOWN",
+                    axis_state_code=heartbeat.axis_state if heartbeat else None,
+                    axis_error=error,
+                    axis_errors=axis_error_names(error, self.config.watchdog_error_bit),
+                    heartbeat_age=_age(now, track.heartbeat_time),
+                    encoder_age=_age(now, track.encoder_time),
+                    bus_voltage=track.bus_voltage,
+                    bus_current=track.bus_current,
+                )
+            )
+        return states
+
+    # --- waiting ----------------------------------------------------------------------------
+
+    def _notify(self) -> None:
+        news, self._news = self._news, asyncio.Event()
+        news.set()
+
+    async def _wait_until(self, done: Callable[[], bool], timeout: float, why: Callable[[], str]) -> None:
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout
+        while not done():
+            remaining = deadline - loop.time()
+            if remaining <= 0:
+                raise MotorTimeoutError(why())
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self._news.wait(), remaining)
+
+    async def _wait_for_axis_state(self, state: AxisState, seen: dict[Wheel, int], *, require_no_error: bool) -> None:
+        def reached(wheel: Wheel) -> bool:
+            track = self._tracks[wheel]
+            hb = track.heartbeat
+            return (
+                track.heartbeat_seq > seen[wheel]
+                and hb is not None
+                and hb.axis_state == state
+                and not (require_no_error and hb.axis_error)
+            )
+
+        def why() -> str:
+            parts = []
+            for wheel, track in self._tracks.items():
+                if reached(wheel):
+                    continue
+                hb = track.heartbeat
+                now_state = axis_state_name(hb.axis_state) if hb else "UNKNOWN"
+                errors = axis_error_names(hb.axis_error, self.config.watchdog_error_bit) if hb else ()
+                parts.append(f"{wheel} (node {track.node_id}) is {now_state}, errors {list(errors)}")
+            return f"axes not in {state.name} within {self.config.state_timeout} s: " + "; ".join(parts)
+
+        await self._wait_until(lambda: all(reached(w) for w in WHEELS), self.config.state_timeout, why)
+
+    # --- sending ----------------------------------------------------------------------------
+
+    def _send(self, node_id: int, message: Message) -> None:
+        """Send or raise MotorBusError (lifecycle steps)."""
+        if self._bus is None:
+            raise MotorStateError("the bus is not open")
+        try:
+            self._bus.send(encode(node_id, message), timeout=self.config.send_timeout)
+        except can.CanError as exc:
+            self.health.count("send_errors")
+            self._last_send_error = (self._clock(), str(exc))
+            raise MotorBusError(f"sending {type(message).__name__} to node {node_id}: {exc}") from exc
+
+    def _try_send(self, node_id: int, message: Message) -> bool:
+        """Send, counting a failure instead of raising (cyclic commands, e-stop)."""
+        try:
+            self._send(node_id, message)
+        except MotorBusError:
+            return False
+        return True
+
+    def _idle_all_best_effort(self) -> None:
+        for track in self._tracks.values():
+            self._try_send(track.node_id, SetInputVel(0.0, 0.0))
+            self._try_send(track.node_id, SetAxisState(AxisState.IDLE))
+
+    # --- bus --------------------------------------------------------------------------------
+
+    def _bus_name(self) -> str:
+        return f"{self.config.interface}:{self.config.channel}"
+
+    def _open_bus(self) -> can.BusABC:
+        cfg = self.config
+        try:
+            return can.Bus(interface=cfg.interface, channel=cfg.channel, bitrate=cfg.bitrate, **cfg.bus_options)
+        except (can.CanError, ImportError, OSError, ValueError) as exc:
+            raise MotorBusError(f"cannot open CAN bus {self._bus_name()}: {exc}") from exc
+
+    async def _close(self) -> None:
+        if self._monitor is not None:
+            self._monitor.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._monitor
+            self._monitor = None
+        if self._notifier is not None:
+            self._notifier.stop(timeout=2 * _NOTIFIER_POLL_S + 0.5)
+            self._notifier = None
+        self._close_bus()
+
+    def _close_bus(self) -> None:
+        if self._bus is not None and self._bus is not self._injected_bus:
+            self._bus.shutdown()
+        self._bus = None
