@@ -131,7 +131,7 @@ class LocalPlannerParams(_Params):
 
     refine: bool = True
     segments: int = Field(1, ge=1, le=3, description="commands in the refined sequence (1 = a single (v, ω))")
-    mpa: MPAParams = MPAParams(population=12, iterations=8)
+    mpa: MPAParams = MPAParams(population=16, iterations=4)
     lookahead: float = Field(1.0, gt=0, description="carrot distance along the global path [m]")
 
 
@@ -148,7 +148,7 @@ class SafetyFilterParams(_Params):
     max_constraints: int = Field(12, ge=1, description="nearest (point, obstacle) pairs constrained")
     w_escape: float = Field(0.3, ge=0, description="weight of the ξ∇H escape push in the QP objective")
     max_iter: int = Field(200, ge=10)
-    eps: float = Field(1e-5, gt=0)
+    eps: float = Field(1e-7, gt=0)
 
 
 class ControllerParams(_Params):
@@ -163,4 +163,11 @@ class ControllerParams(_Params):
     local: LocalPlannerParams = LocalPlannerParams()
     safety: SafetyFilterParams = SafetyFilterParams()
     goal_tolerance: float = Field(0.3, gt=0, description="default goal tolerance [m]")
+    yaw_tolerance: float = Field(0.1, gt=0, description="final yaw tolerance when a goal has a yaw [rad]")
+    workspace: tuple[float, float, float, float] = Field(
+        (0.0, 0.0, 30.0, 30.0), description="xmin, ymin, xmax, ymax of the map [m]: bounds of the global planner"
+    )
+    moving_speed: float = Field(
+        0.05, ge=0, description="obstacles faster than this [m/s] are left to the local planner, not the global one"
+    )
     seed: int = Field(0, ge=0, description="seed of the controller's random generator")

@@ -47,24 +47,41 @@ class Projection:
 
 
 def project(points: ArrayLike, path: ArrayLike, s_path: ArrayLike | None = None) -> Projection:
-    """Project points (..., 2) onto the polyline path (P, 2); all results have shape (...)."""
+    """Project points (..., 2) onto the polyline path (P, 2); all results have shape (...).
+
+    The nearest vertex is found first; the exact foot point is then taken on the segments on
+    either side of it (exact for the nearest segment whenever the path turns by less than 90°
+    between vertices, which holds for the densely sampled paths used here).
+    """
     pts = np.asarray(points, dtype=float)
     p = np.asarray(path, dtype=float)
     s_path = arc_length(p) if s_path is None else np.asarray(s_path, dtype=float)
-    a = p[:-1]
-    ab = p[1:] - a
+    n = len(p)
+    flat = pts.reshape(-1, 2)
+    d2v = (flat[:, None, 0] - p[:, 0]) ** 2 + (flat[:, None, 1] - p[:, 1]) ** 2  # (M, P)
+    iv = np.argmin(d2v, axis=1)
+    # candidate segments: the one ending at the vertex and the one starting there
+    seg = np.stack([np.clip(iv - 1, 0, n - 2), np.clip(iv, 0, n - 2)], axis=1)  # (M, 2)
+    a = p[seg]
+    ab = p[seg + 1] - a
     ab2 = np.maximum((ab**2).sum(-1), 1e-12)
-    rel = pts[..., None, :] - a  # (..., P-1, 2)
+    rel = flat[:, None, :] - a
     u = np.clip((rel * ab).sum(-1) / ab2, 0.0, 1.0)
-    closest = a + u[..., None] * ab
-    d2 = ((pts[..., None, :] - closest) ** 2).sum(-1)
-    seg = np.argmin(d2, axis=-1)
-    take = lambda arr: np.take_along_axis(arr, seg[..., None], axis=-1)[..., 0]  # noqa: E731
-    useg = take(u)
-    seg_len = np.sqrt(ab2)[seg]
-    s = s_path[seg] + useg * seg_len
-    heading = np.arctan2(ab[seg, 1], ab[seg, 0])
-    return Projection(s=s, distance=np.sqrt(take(d2)), heading=heading, segment=seg)
+    foot = a + u[..., None] * ab
+    d2 = ((flat[:, None, :] - foot) ** 2).sum(-1)
+    pick = np.argmin(d2, axis=1)
+    rows = np.arange(len(flat))
+    best = seg[rows, pick]
+    ub = u[rows, pick]
+    s = s_path[best] + ub * np.sqrt(ab2[rows, pick])
+    heading = np.arctan2(ab[rows, pick, 1], ab[rows, pick, 0])
+    shape = pts.shape[:-1]
+    return Projection(
+        s=s.reshape(shape),
+        distance=np.sqrt(d2[rows, pick]).reshape(shape),
+        heading=heading.reshape(shape),
+        segment=best.reshape(shape),
+    )
 
 
 def point_at(path: ArrayLike, s: ArrayLike, s_path: ArrayLike | None = None) -> FloatArray:

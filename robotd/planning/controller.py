@@ -1,0 +1,295 @@
+"""The controller: one `step` from observation to wheel command. It is the only control path of
+the project: the daemon, the navigation benchmark and the hardware-in-the-loop tests all call it.
+
+Per step: validate the input; manage the goal and the global plan (MPA waypoint path, re-planned
+when missing, periodically, when the robot strays or when obstacles invalidate it; run inline or on
+a worker by the plan runner); choose (v, ω) with the local planner (dynamic window + pseudo
+distance + MPA refinement, or the textbook DWA); filter the wheel speeds through the OSQP safety
+filter; report diagnostics.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from . import path as pathlib
+from .global_planner import GlobalPlan, GlobalPlanner
+from .kinematics import twist_to_wheels, wheels_to_twist, wrap_angle
+from .local_planner import LocalPlanner, PathTarget
+from .obstacles import FloatArray, ObstacleSet, min_pseudo_distance, near
+from .params import ControllerParams
+from .plan_runner import InlineRunner, PlanRequest, PlanRunner
+from .safety_filter import SafetyFilter, brake
+from .types import Command, Diagnostics, Goal, Observation
+
+_PATH_SPACING = 0.1  # m, vertex spacing of the tracked path
+
+
+class Controller:
+    """params: the whole planning configuration; runner: where global plans run (inline by default)."""
+
+    def __init__(self, params: ControllerParams | None = None, runner: PlanRunner | None = None):
+        self.params = params or ControllerParams()
+        p = self.params
+        self.runner = runner or InlineRunner()
+        variant = "original" if p.planner == "dwa-mpa" else "improved"
+        gp = p.global_planner.model_copy(update={"mpa": p.global_planner.mpa.model_copy(update={"variant": variant})})
+        self.global_planner = GlobalPlanner(gp, p.robot)
+        self.local_planner = LocalPlanner(p.planner, p.robot, p.dwa, p.local, p.classic)
+        self.safety = SafetyFilter(p.safety, p.robot, p.control_period)
+        self.rng = np.random.default_rng(p.seed)
+        self.bounds = ((p.workspace[0], p.workspace[1]), (p.workspace[2], p.workspace[3]))
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    def reset(self) -> None:
+        """Forget the goal, the plan and the last command."""
+        self.goal: Goal | None = None
+        self._goal_id = 0
+        self.plan: GlobalPlan | None = None
+        self._path = np.zeros((0, 2))
+        self._s_path = np.zeros(0)
+        self.s_robot = 0.0
+        self._last_request_t = -math.inf
+        self._plan_invalid = False
+        self.failures = 0
+        self.unreachable_reason = ""
+        self.u_prev = np.zeros(2)
+        self.prev_twist = (0.0, 0.0)
+        self._reached = False
+
+    @property
+    def global_path(self) -> FloatArray:
+        """(P, 2) the path being followed [m], empty without one."""
+        return self._path
+
+    # ------------------------------------------------------------------ the step
+    def step(self, obs: Observation) -> Command:
+        t0 = time.perf_counter()
+        p = self.params
+        diag = Diagnostics()
+        bad = _first_non_finite(obs)
+        if bad:
+            return self._finish(self._brake_command(diag, f"non-finite input: {bad}"), t0, "braking", diag)
+
+        pose = np.asarray(obs.pose, dtype=float)
+        v_c, w_c = (float(x) for x in wheels_to_twist(obs.wheel_speeds, p.robot.half_track))
+        self._set_goal(obs.goal)
+
+        if self.goal is None:
+            return self._finish(self._brake_command(diag, "no goal"), t0, "idle", diag)
+        dist_goal = float(np.hypot(self.goal.x - pose[0], self.goal.y - pose[1]))
+        if self._reached or dist_goal <= self.goal.tolerance:
+            return self._at_goal(obs, pose, v_c, w_c, diag, t0)
+        if self.unreachable_reason:
+            return self._finish(self._brake_command(diag, self.unreachable_reason), t0, "unreachable", diag)
+
+        if p.planner == "classic-dwa":
+            target = self._straight_target(pose, dist_goal)
+        else:
+            self._manage_global_plan(obs, pose, diag)
+            if self.unreachable_reason:
+                return self._finish(self._brake_command(diag, self.unreachable_reason), t0, "unreachable", diag)
+            if len(self._path) == 0:
+                return self._finish(self._brake_command(diag, "waiting for a global plan"), t0, "navigating", diag)
+            target = self._path_target(pose, dist_goal)
+
+        local = self.local_planner.plan(pose, v_c, w_c, obs.obstacles, target, self.prev_twist, self.rng)
+        diag.dwa_candidates, diag.dwa_admissible, diag.best_score = local.candidates, local.admissible, local.score
+        diag.local_trajectory = local.trajectory
+        diag.extra["refined"] = local.refined
+        if not np.isfinite(local.score):
+            u_ref = brake(self.u_prev, p.robot.wheel_accel_max, p.control_period)
+            diag.reason = "no admissible command in the dynamic window"
+        else:
+            u_ref = twist_to_wheels(local.v, local.omega, p.robot.half_track)
+        return self._finish(self._filtered(pose, u_ref, obs.obstacles, diag), t0, "navigating", diag)
+
+    # ------------------------------------------------------------------ goal handling
+    def _set_goal(self, goal: Goal | None) -> None:
+        if goal == self.goal:
+            return
+        self.goal = goal
+        self._goal_id += 1
+        self.plan = None
+        self._path = np.zeros((0, 2))
+        self._s_path = np.zeros(0)
+        self.s_robot = 0.0
+        self._last_request_t = -math.inf
+        self.failures = 0
+        self.unreachable_reason = ""
+        self._reached = False
+
+    def _at_goal(self, obs: Observation, pose: FloatArray, v_c: float, w_c: float, diag: Diagnostics, t0: float) -> Command:
+        p = self.params
+        assert self.goal is not None
+        if self.goal.yaw is not None:
+            err = float(wrap_angle(self.goal.yaw - pose[2]))
+            if abs(err) > p.yaw_tolerance:
+                w_max = p.robot.alpha_max * p.control_period
+                omega = float(np.clip(2.0 * err, w_c - w_max, w_c + w_max))
+                omega = float(np.clip(omega, -p.robot.omega_max, p.robot.omega_max))
+                u_ref = twist_to_wheels(0.0, omega, p.robot.half_track)
+                diag.reason = "aligning to the goal yaw"
+                return self._finish(self._filtered(pose, u_ref, obs.obstacles, diag), t0, "navigating", diag)
+        self._reached = True
+        return self._finish(self._brake_command(diag, "goal reached"), t0, "goal_reached", diag)
+
+    # ------------------------------------------------------------------ global plan
+    def _manage_global_plan(self, obs: Observation, pose: FloatArray, diag: Diagnostics) -> None:
+        p, gp = self.params, self.params.global_planner
+        assert self.goal is not None
+        try:
+            result = self.runner.poll()
+        except Exception as exc:  # a crashed worker must not take the controller down
+            result = None
+            self._register_failure(f"global planner failed: {exc!r}")
+        if result is not None:
+            diag.replanned = True
+            diag.replan_ms = result.plan.wall_s * 1e3
+            diag.extra["mpa_history"] = list(result.plan.history)
+            if result.request.goal_id == self._goal_id:
+                self._adopt(result.plan, pose)
+
+        static = _static(obs.obstacles, p.moving_speed)
+        reason = self._replan_reason(obs.t, pose, static)
+        if reason and not self.runner.busy:
+            request = PlanRequest(
+                start=pose[:2].copy(),
+                goal=self.goal.xy,
+                obstacles=static,
+                bounds=self.bounds,
+                seed=int(self.rng.integers(2**31)),
+                warm_start=self.plan,
+                goal_id=self._goal_id,
+            )
+            self._last_request_t = obs.t
+            if self.runner.submit(self.global_planner, request):
+                diag.extra["replan_reason"] = reason
+                result = self.runner.poll() if isinstance(self.runner, InlineRunner) else None
+                if result is not None:
+                    diag.replanned = True
+                    diag.replan_ms = result.plan.wall_s * 1e3
+                    diag.extra["mpa_history"] = list(result.plan.history)
+                    self._adopt(result.plan, pose)
+        diag.global_path = self._path
+
+    def _replan_reason(self, t: float, pose: FloatArray, static: ObstacleSet) -> str:
+        gp = self.params.global_planner
+        if self.plan is None:
+            return "no plan" if t - self._last_request_t >= self.params.control_period * 0.5 else ""
+        if self._plan_invalid or not self._remaining_path_free(static):
+            self._plan_invalid = True
+            return "obstacles block the path"
+        proj = pathlib.project(pose[:2], self._path, self._s_path)
+        if float(proj.distance) > gp.replan_deviation:
+            return "robot strayed from the path"
+        if t - self._last_request_t >= gp.replan_period:
+            return "periodic improvement"
+        return ""
+
+    def _remaining_path_free(self, static: ObstacleSet) -> bool:
+        if len(static) == 0:
+            return True
+        ahead = self._path[self._s_path >= self.s_robot + 0.3]
+        if len(ahead) == 0:
+            return True
+        exact = static.inflated(self.params.robot.inflation)
+        return bool(min_pseudo_distance(ahead, exact).min() >= 0.0)
+
+    def _adopt(self, plan: GlobalPlan, pose: FloatArray) -> None:
+        if plan.collision_free:
+            self.plan = plan
+            self._path = pathlib.resample(plan.path, _PATH_SPACING)
+            self._s_path = pathlib.arc_length(self._path)
+            self.s_robot = float(pathlib.project(pose[:2], self._path, self._s_path).s)
+            self._plan_invalid = False
+            self.failures = 0
+            return
+        if plan.reason.startswith("goal"):
+            self.unreachable_reason = plan.reason
+            return
+        self._register_failure(plan.reason)
+
+    def _register_failure(self, reason: str) -> None:
+        self.failures += 1
+        still_usable = self.plan is not None and not self._plan_invalid
+        if self.failures >= self.params.global_planner.max_failures and not still_usable:
+            self.unreachable_reason = f"{reason} ({self.failures} attempts)"
+
+    # ------------------------------------------------------------------ local targets
+    def _path_target(self, pose: FloatArray, dist_goal: float) -> PathTarget:
+        p = self.params
+        s = self._s_path
+        # progress: project onto the part of the path near the last progress only
+        window = (s >= self.s_robot - 1.0) & (s <= self.s_robot + 2.0)
+        idx = np.flatnonzero(window)
+        if len(idx) >= 2:
+            sub = slice(idx[0], idx[-1] + 1)
+            self.s_robot = float(pathlib.project(pose[:2], self._path[sub], s[sub]).s)
+        ahead = p.robot.v_max * p.dwa.horizon + p.local.lookahead + 1.0
+        keep = (s >= self.s_robot - 0.5) & (s <= self.s_robot + ahead)
+        idx = np.flatnonzero(keep)
+        sub = slice(idx[0], max(idx[-1] + 1, idx[0] + 2)) if len(idx) else slice(len(s) - 2, len(s))
+        return PathTarget(self._path[sub], s[sub], self.s_robot, self.goal.xy, dist_goal)
+
+    def _straight_target(self, pose: FloatArray, dist_goal: float) -> PathTarget:
+        line = np.stack([pose[:2], self.goal.xy])
+        return PathTarget(line, np.array([0.0, dist_goal]), 0.0, self.goal.xy, dist_goal)
+
+    # ------------------------------------------------------------------ output
+    def _filtered(self, pose: FloatArray, u_ref: FloatArray, obstacles: ObstacleSet, diag: Diagnostics) -> FloatArray:
+        p = self.params
+        diag.reference = (float(u_ref[0]), float(u_ref[1]))
+        if not p.safety.enabled:
+            return u_ref
+        reach = p.robot.circumscribed_radius + p.robot.v_max * 1.0 + 1.0
+        local = near(obstacles, pose, reach).inflated(p.robot.inflation)
+        res = self.safety.filter(pose, u_ref, self.u_prev, local)
+        diag.qp_status, diag.qp_ms, diag.xi = res.status, res.qp_ms, res.xi
+        diag.min_pseudo_distance = res.h
+        if res.reason:
+            diag.reason = res.reason
+        return res.u
+
+    def _brake_command(self, diag: Diagnostics, reason: str) -> FloatArray:
+        diag.reason = reason
+        diag.global_path = self._path
+        return brake(self.u_prev, self.params.robot.wheel_accel_max, self.params.control_period)
+
+    def _finish(self, u: FloatArray, t0: float, status: str, diag: Diagnostics) -> Command:
+        p = self.params
+        u = np.asarray(u, dtype=float)
+        self.u_prev = u
+        v, w = (float(x) for x in wheels_to_twist(u, p.robot.half_track))
+        self.prev_twist = (v, w)
+        if status == "navigating" and diag.qp_status == "braking":
+            status = "braking"
+        if not len(diag.global_path):
+            diag.global_path = self._path
+        # the step's own time: a global plan computed inline is reported apart as replan_ms
+        diag.step_ms = max(0.0, (time.perf_counter() - t0) * 1e3 - diag.replan_ms)
+        return Command(wheel_speeds=u, v=v, omega=w, status=status, diagnostics=diag)
+
+
+def _static(obstacles: ObstacleSet, moving_speed: float) -> ObstacleSet:
+    if len(obstacles) == 0:
+        return obstacles
+    speed = np.hypot(obstacles.velocity[:, 0], obstacles.velocity[:, 1])
+    return obstacles.subset(np.flatnonzero(speed <= moving_speed))
+
+
+def _first_non_finite(obs: Observation) -> str:
+    """Name of the first non-finite part of the observation, or ""."""
+    if not math.isfinite(obs.t):
+        return "time"
+    if np.shape(obs.pose) != (3,) or not np.all(np.isfinite(obs.pose)):
+        return "pose"
+    if np.shape(obs.wheel_speeds) != (2,) or not np.all(np.isfinite(obs.wheel_speeds)):
+        return "wheel speeds"
+    if not obs.obstacles.is_finite():
+        return "obstacles"
+    return ""

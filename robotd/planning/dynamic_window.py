@@ -1,0 +1,152 @@
+"""The dynamic window (paper section 3, eqs 8-10) and the evaluation of candidate rollouts.
+
+V = Vs ∩ Vd ∩ Va:
+- Vs (eq 8): v in [v_min, v_max], ω in [-ω_max, ω_max], and both wheels within their speed limit;
+- Vd (eq 9): what the accelerations reach in one window Δt from the current (v_c, ω_c);
+- Va (eq 10): v <= sqrt(2 dist(v, ω) v̇_b) and |ω| <= sqrt(2 θdist(v, ω) ω̇_b), with dist the arc
+  length (θdist the turn) until the first collision of the rollout, less what one more window of
+  the command travels before braking starts.
+
+Collision of a rollout is judged by the minimum pseudo distance H (eq 13) of the body's covering
+circles to the obstacles inflated by the circle radius and the safety margin; moving obstacles are
+evaluated at their predicted position at each rollout time. A robot that already stands inside the
+inflated margin (H0 < 0) is not trapped: only going deeper than H0 counts as a collision.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .kinematics import body_points, rollout
+from .obstacles import FloatArray, ObstacleSet, min_pseudo_distance, pseudo_distance
+from .params import DWAParams, RobotParams
+
+
+@dataclass(frozen=True)
+class Window:
+    """The box Vs ∩ Vd of (v [m/s], ω [rad/s])."""
+
+    v_lo: float
+    v_hi: float
+    w_lo: float
+    w_hi: float
+
+    @property
+    def lower(self) -> FloatArray:
+        return np.array([self.v_lo, self.w_lo])
+
+    @property
+    def upper(self) -> FloatArray:
+        return np.array([self.v_hi, self.w_hi])
+
+    def contains(self, v: ArrayLike, omega: ArrayLike, tol: float = 1e-9) -> np.ndarray:
+        v = np.asarray(v)
+        omega = np.asarray(omega)
+        return (
+            (v >= self.v_lo - tol) & (v <= self.v_hi + tol) & (omega >= self.w_lo - tol) & (omega <= self.w_hi + tol)
+        )
+
+
+def dynamic_window(v_c: float, omega_c: float, robot: RobotParams, window_time: float) -> Window:
+    """Vs ∩ Vd around the current twist. If the current twist lies outside Vs (e.g. after a
+    disturbance), the window is the part of Vs nearest to what the accelerations reach."""
+    v_lo = max(robot.v_min, v_c - robot.decel_max * window_time)
+    v_hi = min(robot.v_max, v_c + robot.accel_max * window_time)
+    w_lo = max(-robot.omega_max, omega_c - robot.alpha_max * window_time)
+    w_hi = min(robot.omega_max, omega_c + robot.alpha_max * window_time)
+    if v_lo > v_hi:  # outside Vs: take the reachable edge
+        v_lo = v_hi = float(np.clip(v_c, robot.v_min, robot.v_max))
+    if w_lo > w_hi:
+        w_lo = w_hi = float(np.clip(omega_c, -robot.omega_max, robot.omega_max))
+    return Window(v_lo, v_hi, w_lo, w_hi)
+
+
+def _axis(lo: float, hi: float, step: float, centre: float) -> FloatArray:
+    """Grid points at `step` through the window that include both edges and `centre` if inside."""
+    pts = np.arange(lo, hi, step)
+    extra = [hi] + ([centre] if lo < centre < hi else [])
+    return np.unique(np.round(np.concatenate([pts, extra]), 9))
+
+
+def sample_window(window: Window, robot: RobotParams, dwa: DWAParams, v_c: float = 0.0, omega_c: float = 0.0) -> FloatArray:
+    """(C, 2) candidates (v, ω) on the paper's grid (0.1 m/s x 0.05 rad/s by default) inside the
+    window and inside the wheel-speed limit |v| + d|ω| <= wheel_speed_max."""
+    vs = _axis(window.v_lo, window.v_hi, dwa.v_resolution, v_c)
+    ws = _axis(window.w_lo, window.w_hi, dwa.omega_resolution, omega_c)
+    if window.w_lo < 0.0 < window.w_hi:
+        ws = np.unique(np.append(ws, 0.0))  # driving straight is always a candidate
+    grid = np.stack(np.meshgrid(vs, ws, indexing="ij"), axis=-1).reshape(-1, 2)
+    return grid[within_wheel_limits(grid[:, 0], grid[:, 1], robot)]
+
+
+def within_wheel_limits(v: ArrayLike, omega: ArrayLike, robot: RobotParams, tol: float = 1e-9) -> np.ndarray:
+    return np.abs(np.asarray(v)) + robot.half_track * np.abs(np.asarray(omega)) <= robot.wheel_speed_max + tol
+
+
+@dataclass
+class RolloutEvaluation:
+    """Rollouts of C candidate controls over T steps.
+
+    poses (C, T, 3); times (T,) [s]; h (C, T) minimum pseudo distance of the body at each step;
+    t_collision (C,) first time the rollout collides [s] (inf if never within the horizon);
+    admissible (C,) the Va test (eq 10); clearance (C,) min H before the collision (or over the horizon).
+    """
+
+    controls: FloatArray
+    poses: FloatArray
+    times: FloatArray
+    h: FloatArray
+    h0: float
+    t_collision: FloatArray
+    admissible: np.ndarray
+    clearance: FloatArray
+
+
+def evaluate_rollouts(
+    pose: ArrayLike,
+    controls: ArrayLike,
+    obstacles: ObstacleSet,
+    robot: RobotParams,
+    dwa: DWAParams,
+) -> RolloutEvaluation:
+    """Roll out controls ((C, 2) or (C, S, 2) sequences of (v, ω)) from pose and judge them.
+
+    obstacles: already inflated by the robot's circle radius + safety margin, velocities in m/s.
+    """
+    pose = np.asarray(pose, dtype=float)
+    u = np.asarray(controls, dtype=float)
+    u3 = u[:, None, :] if u.ndim == 2 else u
+    steps = max(1, int(round(dwa.horizon / dwa.rollout_dt)))
+    poses = rollout(pose, u3, dwa.rollout_dt, steps)
+    times = dwa.rollout_dt * np.arange(1, steps + 1)
+    offsets = np.asarray(robot.circle_offsets)
+    if len(obstacles) == 0:
+        c = u3.shape[0]
+        h = np.full((c, steps), np.inf)
+        h0 = np.inf
+    else:
+        pts = body_points(poses, offsets)  # (C, T, B, 2)
+        h = pseudo_distance(pts, obstacles, times[None, :, None]).min(axis=(-1, -2))
+        h0 = float(min_pseudo_distance(body_points(pose, offsets), obstacles).min())
+    floor = min(0.0, h0) - 1e-9
+    hit = h < floor
+    first = np.where(hit.any(axis=1), hit.argmax(axis=1), steps)
+    t_col = np.where(first < steps, times[np.minimum(first, steps - 1)], np.inf)
+    v0 = np.abs(u3[:, 0, 0])
+    w0 = np.abs(u3[:, 0, 1])
+    # Va (eq 10) with one window of latency before braking begins
+    colliding = np.isfinite(t_col)
+    t_free = np.where(colliding, t_col - dwa.window_time, 0.0)
+    stoppable = (
+        (t_free > 0)
+        & (v0 <= np.sqrt(2.0 * v0 * np.maximum(t_free, 0.0) * robot.decel_max) + 1e-12)
+        & (w0 <= np.sqrt(2.0 * w0 * np.maximum(t_free, 0.0) * robot.alpha_max) + 1e-12)
+    )
+    admissible = ~colliding | stoppable
+    # clearance: min H over the steps before the first collision
+    masked = np.where(np.arange(steps)[None, :] < first[:, None], h, np.inf)
+    clearance = np.where(first > 0, masked.min(axis=1), h[:, 0])
+    return RolloutEvaluation(u, poses, times, h, h0, t_col, admissible, clearance)

@@ -1,0 +1,200 @@
+"""Local planning: the dynamic window, scored with the minimum pseudo distance while following the
+global path, then refined by MPA inside the window (the paper's method); and the textbook DWA
+(heading + clearance + velocity towards the goal) as the baseline.
+
+Scores are maximised; inadmissible candidates (Va, eq 10) score -inf.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from . import path as pathlib
+from .dynamic_window import RolloutEvaluation, Window, dynamic_window, evaluate_rollouts, sample_window, within_wheel_limits
+from .kinematics import body_points, wrap_angle
+from .mpa import minimize
+from .obstacles import FloatArray, ObstacleSet, near, pseudo_distance
+from .params import ClassicDWAParams, DWAParams, LocalPlannerParams, RobotParams
+
+_INADMISSIBLE_COST = 1e6
+
+
+@dataclass(frozen=True)
+class PathTarget:
+    """What the paper's local planner follows: the global path near the robot and the goal.
+
+    path: (P, 2) local piece of the global path, s: its arc lengths [m] (global values),
+    s_robot: the robot's progress along the global path [m], goal: (2,), goal_distance [m].
+    """
+
+    path: FloatArray
+    s: FloatArray
+    s_robot: float
+    goal: FloatArray
+    goal_distance: float
+
+
+@dataclass
+class LocalPlan:
+    v: float
+    omega: float
+    score: float
+    trajectory: FloatArray  # (T, 3) poses of the chosen command
+    candidates: int
+    admissible: int
+    refined: bool
+
+
+class LocalPlanner:
+    """planner: "classic-dwa" (textbook objective, no refinement) or "dwa-mpa"/"dwa-impa"
+    (pseudo-distance objective along the global path, MPA refinement with the original/improved MPA)."""
+
+    def __init__(
+        self,
+        planner: str,
+        robot: RobotParams,
+        dwa: DWAParams,
+        local: LocalPlannerParams,
+        classic: ClassicDWAParams,
+    ):
+        if planner not in ("classic-dwa", "dwa-mpa", "dwa-impa"):
+            raise ValueError(f"unknown planner {planner!r}")
+        self.planner = planner
+        self.robot = robot
+        self.dwa = dwa
+        self.local = local
+        self.classic = classic
+        self.variant = "original" if planner == "dwa-mpa" else "improved"
+
+    def plan(
+        self,
+        pose: FloatArray,
+        v_c: float,
+        omega_c: float,
+        obstacles: ObstacleSet,
+        target: PathTarget,
+        prev: tuple[float, float],
+        rng: np.random.Generator,
+    ) -> LocalPlan:
+        """Choose (v, ω) for the next period. obstacles: true size; prev: last commanded (v, ω)."""
+        robot, dwa = self.robot, self.dwa
+        window = dynamic_window(v_c, omega_c, robot, dwa.window_time)
+        reach = robot.v_max * dwa.horizon + robot.circumscribed_radius + dwa.obstacle_range
+        local_obs = near(obstacles, pose, reach, dwa.horizon).inflated(robot.inflation)
+        candidates = sample_window(window, robot, dwa, v_c, omega_c)
+        if len(candidates) == 0:  # wheel limits exclude the whole window: take its slowest corner
+            candidates = np.array([[window.v_lo, float(np.clip(0.0, window.w_lo, window.w_hi))]])
+        ev = evaluate_rollouts(pose, candidates, local_obs, robot, dwa)
+        if self.planner == "classic-dwa":
+            scores = self._score_classic(ev, target.goal, local_obs)
+        else:
+            scores = self._score_paper(ev, target, prev, window)
+        best = int(np.argmax(scores))
+        v, w, score = float(candidates[best, 0]), float(candidates[best, 1]), float(scores[best])
+        traj = ev.poses[best]
+        refined = False
+        if self.planner != "classic-dwa" and self.local.refine and np.isfinite(score):
+            v, w, score, traj, refined = self._refine(pose, window, local_obs, target, prev, candidates, scores, rng, (v, w, score, traj))
+        return LocalPlan(v, w, score, traj, len(candidates), int(ev.admissible.sum()), refined)
+
+    # ------------------------------------------------------------------ the paper's objective
+    def _score_paper(
+        self, ev: RolloutEvaluation, target: PathTarget, prev: tuple[float, float], window: Window
+    ) -> FloatArray:
+        dwa, robot = self.dwa, self.robot
+        u = ev.controls if ev.controls.ndim == 2 else ev.controls[:, 0, :]
+        v, w = u[:, 0], u[:, 1]
+        xy = ev.poses[..., :2]
+        proj = pathlib.project(xy, target.path, target.s)
+        # distance to the path, weighted towards the near future
+        decay = np.exp(-ev.times / 1.5)
+        path_dist = (proj.distance * decay).sum(axis=1) / decay.sum()
+        progress = (proj.s[:, -1] - target.s_robot) / (robot.v_max * dwa.horizon)
+        heading = np.abs(wrap_angle(ev.poses[:, -1, 2] - proj.heading[:, -1])) / math.pi
+        clearance = np.clip(ev.clearance, 0.0, dwa.clearance_cap) / dwa.clearance_cap
+        colliding = np.isfinite(ev.t_collision)
+        clearance = np.where(colliding, -(1.0 - ev.t_collision / dwa.horizon), clearance)
+        # slow down to stop at the goal: v_des = sqrt(2 b d)
+        v_des = min(robot.v_max, math.sqrt(2.0 * 0.5 * robot.decel_max * max(target.goal_distance, 0.0)))
+        speed = 1.0 - np.abs(v - v_des) / robot.v_max
+        smooth = np.abs(v - prev[0]) / robot.v_max + np.abs(w - prev[1]) / robot.omega_max
+        score = (
+            -dwa.w_path * path_dist / 0.5
+            + dwa.w_progress * progress
+            - dwa.w_heading * heading
+            + dwa.w_clearance * clearance
+            + dwa.w_speed * speed
+            - dwa.w_smooth * smooth
+        )
+        return np.where(ev.admissible, score, -np.inf)
+
+    # ------------------------------------------------------------------ textbook DWA
+    def _score_classic(self, ev: RolloutEvaluation, goal: FloatArray, obstacles: ObstacleSet) -> FloatArray:
+        c, robot = self.classic, self.robot
+        u = ev.controls if ev.controls.ndim == 2 else ev.controls[:, 0, :]
+        end = ev.poses[:, -1]
+        bearing = np.arctan2(goal[1] - end[:, 1], goal[0] - end[:, 0])
+        heading = 1.0 - np.abs(wrap_angle(bearing - end[:, 2])) / math.pi
+        # metric clearance, R (sqrt(D + 1) - 1) per obstacle with R its smaller inflated semi-axis
+        if len(obstacles):
+            pts = body_points(ev.poses, robot.circle_offsets)
+            d = pseudo_distance(pts, obstacles, ev.times[None, :, None])
+            metric = obstacles.semi_axes.min(axis=1) * (np.sqrt(np.maximum(d, -1.0) + 1.0) - 1.0)
+            dist = np.clip(metric.min(axis=(1, 2, 3)), 0.0, c.clearance_cap)
+        else:
+            dist = np.full(len(u), c.clearance_cap)
+        dist = np.where(np.isfinite(ev.t_collision), 0.0, dist)
+        velocity = u[:, 0] / robot.v_max
+
+        def norm(x: FloatArray) -> FloatArray:
+            top = np.max(np.abs(x[ev.admissible])) if ev.admissible.any() else 0.0
+            return x / top if top > 0 else x
+
+        score = c.w_heading * norm(heading) + c.w_clearance * norm(dist) + c.w_velocity * norm(velocity)
+        return np.where(ev.admissible, score, -np.inf)
+
+    # ------------------------------------------------------------------ MPA refinement
+    def _refine(self, pose, window, obstacles, target, prev, candidates, scores, rng, incumbent):
+        lp, robot, dwa = self.local, self.robot, self.dwa
+        seg = lp.segments
+        lower = np.tile(window.lower, seg)
+        upper = np.tile(window.upper, seg)
+        if seg > 1:  # later segments may use what the accelerations reach by then
+            later = dwa.horizon / seg
+            lower[2:] = np.tile([robot.v_min, -robot.omega_max], seg - 1)
+            upper[2:] = np.tile([robot.v_max, robot.omega_max], seg - 1)
+            lower[2::2] = np.maximum(lower[2::2], window.v_lo - robot.decel_max * later)
+            upper[2::2] = np.minimum(upper[2::2], window.v_hi + robot.accel_max * later)
+        if np.all(upper - lower < 1e-9):
+            return (*incumbent, False)
+
+        def cost(x: FloatArray) -> FloatArray:
+            u = x.reshape(-1, seg, 2)
+            ok = within_wheel_limits(u[..., 0], u[..., 1], robot).all(axis=1)
+            ev = evaluate_rollouts(pose, u if seg > 1 else u[:, 0, :], obstacles, robot, dwa)
+            s = self._score_paper(ev, target, prev, window)
+            return np.where(ok & np.isfinite(s), -s, _INADMISSIBLE_COST)
+
+        order = np.argsort(-scores)[: max(1, lp.mpa.population // 2)]
+        seeds = np.tile(candidates[order], (1, seg))
+        res = minimize(
+            cost,
+            lower,
+            upper,
+            population=lp.mpa.population,
+            iterations=lp.mpa.iterations,
+            variant=self.variant,
+            fads=lp.mpa.fads,
+            p=lp.mpa.p,
+            rng=rng,
+            initial=seeds,
+        )
+        if res.best_f >= _INADMISSIBLE_COST or -res.best_f <= incumbent[2]:
+            return (*incumbent, False)
+        u = res.best_x.reshape(seg, 2)
+        ev = evaluate_rollouts(pose, u[None] if seg > 1 else u[:1], obstacles, robot, dwa)
+        return float(u[0, 0]), float(u[0, 1]), float(-res.best_f), ev.poses[0], True

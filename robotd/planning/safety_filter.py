@@ -1,0 +1,176 @@
+"""The safety filter: eq 14's avoidance term realised as a small OSQP quadratic program.
+
+For this robot the wheel Jacobian is 2x2 and invertible, so the null-space projector of eq 14,
+N0 = I - J⁺J, is zero and the literal law has no avoidance term. Instead, over the two wheel
+speeds u = (v_L, v_R):
+
+    minimise   |u - (u_ref + w_escape u_esc)|²
+    subject to wheel speed and acceleration limits, v >= v_min,
+               ∇D_jk(p_j)ᵀ (ṗ_j(u) - v_k) >= -γ D_jk(p_j)     for the nearest (point, obstacle) pairs
+
+where p_j are the centres of the body's covering circles, ṗ_j(u) = L_j(θ) M u with
+L_j = [[cos θ, -x_j sin θ], [sin θ, x_j cos θ]] and M the wheel Jacobian, v_k the obstacle's
+velocity, and u_esc the wheel speeds that move the point nearest to an obstacle along ∇H at the
+speed ξ(H) of eq 15. Because every D is convex in the point, D(p + ṗΔt) >= D(p) + Δt ∇D·ṗ >=
+(1 - γΔt) D(p): with γΔt < 1 a one-step (Euler) prediction never takes a positive D below zero.
+
+Eq 15 is implemented as printed: ξ(d) = v_esc / (1 + exp(-a (d - d0))) for d <= d0, else 0 (it is
+at most v_esc / 2 and shrinks as d falls; the constraint, not ξ, is what keeps the robot out).
+v_esc (table 1: 1.5 m/s) is clamped to the wheel-speed limit.
+
+Non-finite input or an infeasible / unsolved QP means: brake at the wheel deceleration limit along
+the current arc, and say why.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import osqp
+from numpy.typing import ArrayLike
+from scipy import sparse
+
+from .kinematics import body_points, wheel_to_twist_matrix
+from .obstacles import FloatArray, ObstacleSet, pseudo_distance_and_gradient
+from .params import RobotParams, SafetyFilterParams
+
+_FEASIBILITY_TOL = 1e-5
+
+
+def sigmoid_scaling(d: float, d0: float, a: float, v_max: float) -> float:
+    """ξ(d) of eq 15 [m/s]."""
+    if not d <= d0:
+        return 0.0
+    return v_max / (1.0 + math.exp(min(-a * (d - d0), 700.0)))
+
+
+def brake(u_prev: ArrayLike, wheel_accel: float, dt: float) -> FloatArray:
+    """Wheel speeds one period later when braking as hard as allowed, keeping the arc (both wheels
+    scaled by the same factor)."""
+    u = np.asarray(u_prev, dtype=float)
+    if not np.all(np.isfinite(u)):
+        return np.zeros(2)
+    top = float(np.max(np.abs(u)))
+    if top <= wheel_accel * dt:
+        return np.zeros(2)
+    return u * (1.0 - wheel_accel * dt / top)
+
+
+@dataclass
+class SafetyResult:
+    """u: wheel speeds [m/s] to command; status: "passed" (QP solved, command unchanged within
+    tolerance), "modified", "braking"; reason: why it braked; xi: eq 15's value; h: min D."""
+
+    u: FloatArray
+    status: str
+    reason: str
+    xi: float
+    h: float
+    qp_ms: float
+    active_constraints: int
+
+
+class SafetyFilter:
+    """One OSQP problem set up once; each call updates its data and solves (about 20 µs)."""
+
+    def __init__(self, params: SafetyFilterParams, robot: RobotParams, period: float):
+        self.params = params
+        self.robot = robot
+        self.period = period
+        self.m_wheel = wheel_to_twist_matrix(robot.half_track)
+        self.offsets = np.asarray(robot.circle_offsets)
+        self.n_rows = 3 + params.max_constraints
+        self._solver = osqp.OSQP()
+        self._solver.setup(
+            P=sparse.csc_matrix(2.0 * np.eye(2)),
+            q=np.zeros(2),
+            A=sparse.csc_matrix(np.ones((self.n_rows, 2))),
+            l=np.full(self.n_rows, -np.inf),
+            u=np.full(self.n_rows, np.inf),
+            verbose=False,
+            polishing=False,
+            eps_abs=params.eps,
+            check_termination=5,
+            eps_rel=params.eps,
+            max_iter=params.max_iter,
+            warm_starting=True,
+        )
+
+    def filter(self, pose: ArrayLike, u_ref: ArrayLike, u_prev: ArrayLike, obstacles: ObstacleSet) -> SafetyResult:
+        """pose (3,), u_ref: the planner's wheel speeds, u_prev: the last commanded wheel speeds,
+        obstacles: inflated by the robot's circle radius + margin, at the current time."""
+        t0 = time.perf_counter()
+        robot, prm = self.robot, self.params
+        pose = np.asarray(pose, dtype=float)
+        u_ref = np.asarray(u_ref, dtype=float)
+        u_prev = np.asarray(u_prev, dtype=float)
+        a_dt = robot.wheel_accel_max * self.period
+
+        for name, arr in (("pose", pose), ("planner command", u_ref), ("previous command", u_prev)):
+            if not np.all(np.isfinite(arr)):
+                return self._brake(u_prev, f"non-finite {name}", math.nan, t0)
+        if not obstacles.is_finite():
+            return self._brake(u_prev, "non-finite obstacle data", math.nan, t0)
+
+        A = np.zeros((self.n_rows, 2))
+        lo = np.full(self.n_rows, -np.inf)
+        hi = np.full(self.n_rows, np.inf)
+        w_max = robot.wheel_speed_max
+        A[0, 0] = A[1, 1] = 1.0
+        for i in range(2):
+            lo_i = max(-w_max, u_prev[i] - a_dt)
+            hi_i = min(w_max, u_prev[i] + a_dt)
+            if lo_i > hi_i:
+                lo_i = hi_i = float(np.clip(u_prev[i], -w_max, w_max))
+            lo[i], hi[i] = lo_i, hi_i
+        A[2] = self.m_wheel[0]  # v = (v_L + v_R) / 2
+        lo[2], hi[2] = robot.v_min, robot.v_max
+
+        h_min, xi, target = math.inf, 0.0, u_ref.copy()
+        n_active = 0
+        if len(obstacles):
+            pts = body_points(pose, self.offsets)  # (B, 2)
+            d, g = pseudo_distance_and_gradient(pts, obstacles)  # (B, K), (B, K, 2)
+            h_min = float(d.min())
+            c, s = math.cos(pose[2]), math.sin(pose[2])
+            # ṗ_j = L_j M u: rows (B, 2, 2)
+            L = np.empty((len(self.offsets), 2, 2))
+            L[:, 0, 0], L[:, 1, 0] = c, s
+            L[:, 0, 1], L[:, 1, 1] = -self.offsets * s, self.offsets * c
+            LM = L @ self.m_wheel
+            flat = np.argsort(d, axis=None)[: prm.max_constraints]
+            j, k = np.unravel_index(flat, d.shape)
+            rows = np.einsum("ni,nij->nj", g[j, k], LM[j])
+            rhs = -prm.gamma * d[j, k] + np.einsum("ni,ni->n", g[j, k], obstacles.velocity[k])
+            n_active = len(flat)
+            A[3 : 3 + n_active] = rows
+            lo[3 : 3 + n_active] = rhs
+            # escape push (eq 15) at the point nearest an obstacle, along ∇H
+            xi = sigmoid_scaling(h_min, prm.d0, prm.a, min(prm.escape_speed, w_max))
+            if xi > 0.0:
+                jb, kb = j[0], k[0]
+                grad = g[jb, kb]
+                norm = float(np.hypot(*grad))
+                if norm > 0:
+                    u_esc = np.linalg.pinv(LM[jb]) @ (grad / norm * xi)
+                    target = u_ref + prm.w_escape * u_esc
+
+        self._solver.update(q=-2.0 * target, l=lo, u=hi, Ax=A.T.ravel())
+        res = self._solver.solve()
+        status = res.info.status_val
+        if status not in (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE):
+            return self._brake(u_prev, f"QP {res.info.status}", h_min, t0, xi)
+        u = np.asarray(res.x, dtype=float)
+        au = A @ u
+        tol = _FEASIBILITY_TOL * (1.0 + np.abs(np.where(np.isfinite(lo), lo, 0.0)))
+        if not np.all(np.isfinite(u)) or np.any(au < lo - tol) or np.any(au > hi + tol):
+            return self._brake(u_prev, f"QP {res.info.status} but its solution violates the constraints", h_min, t0, xi)
+        changed = bool(np.max(np.abs(u - u_ref)) > 1e-4)
+        return SafetyResult(u, "modified" if changed else "passed", "", xi, h_min, (time.perf_counter() - t0) * 1e3, n_active)
+
+    def _brake(self, u_prev: FloatArray, reason: str, h: float, t0: float, xi: float = 0.0) -> SafetyResult:
+        u = brake(u_prev, self.robot.wheel_accel_max, self.period)
+        return SafetyResult(u, "braking", reason, xi, h, (time.perf_counter() - t0) * 1e3, 0)
