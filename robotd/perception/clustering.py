@@ -1,0 +1,205 @@
+"""Obstacle points -> clusters -> circles (paper section 4.1).
+
+Points closer than `cluster_distance` to each other are one cluster (connected components of the
+neighbour graph, i.e. single linkage cut at that distance). Each cluster gets its minimum
+enclosing circle (`cv2.minEnclosingCircle`); a cluster whose circle is larger than
+`max_circle_radius` (a long wall, an L, a U) is cut in two at the median along its principal
+axis, each part re-clustered and fitted again, until every circle is small enough.
+
+A sensor sees only the near side of an obstacle. The enclosing circle of a visible arc sits on
+the arc's chord, in front of the obstacle's centre. When the caller gives the sensor's position
+(`viewpoint`), a cluster that is an arc bulging towards it, long and clean enough to pin a circle
+down, gets a least-squares circle instead, whose centre lies behind the arc where the obstacle's
+centre is. Either way the returned circle covers every input point of its cluster. Radii are
+true size: the safety margin is not added here (the tracker adds it). Units: metres, any fixed
+2-D frame (the world frame in the daemon).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ArcFitParams:
+    """When a least-squares circle replaces the enclosing circle (only with a viewpoint).
+
+    min_points: points in the cluster; min_span_deg: the arc's angular extent seen from the fitted
+    centre; max_rms: RMS distance of the points from the fitted circle [m] (also at most
+    max_rms_ratio times its radius); max_iterations: Gauss-Newton steps after the algebraic fit.
+    """
+
+    min_points: int = 8
+    min_span_deg: float = 50.0
+    max_rms: float = 0.03
+    max_rms_ratio: float = 0.15
+    max_iterations: int = 5
+
+
+DEFAULT_ARC_FIT = ArcFitParams()
+
+
+def cluster_labels(points: ArrayLike, cluster_distance: float) -> NDArray[np.int64]:
+    """(N,2) points -> (N,) cluster label: points within `cluster_distance` [m] are connected."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    n = len(p)
+    if n == 0:
+        return np.zeros(0, dtype=np.int64)
+    pairs = cKDTree(p).query_pairs(float(cluster_distance), output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, labels = connected_components(graph, directed=False)
+    return labels.astype(np.int64)
+
+
+def enclosing_circle(points: FloatArray) -> tuple[FloatArray, float]:
+    """Minimum enclosing circle of (N,2) points: (centre (2,), radius) [m], covering every point."""
+    origin = points.mean(axis=0)
+    local = (points - origin).astype(np.float32)
+    (cx, cy), r = cv2.minEnclosingCircle(local)
+    centre = origin + np.array([cx, cy], dtype=np.float64)
+    # float32 inside OpenCV: make sure, in float64, that every point is covered
+    r = max(float(r), float(np.max(np.hypot(*(points - centre).T))))
+    return centre, r
+
+
+def fit_arc_circle(points: FloatArray, iterations: int = 5) -> tuple[FloatArray, float, float]:
+    """Least-squares circle through (N,2) points: (centre, radius, RMS residual) [m].
+
+    Algebraic (Kasa) fit, then Gauss-Newton on the geometric residuals |p - c| - r. Returns a NaN
+    radius when the points do not define a circle (collinear, too few).
+    """
+    nan = (np.full(2, np.nan), math.nan, math.inf)
+    if len(points) < 3:
+        return nan
+    origin = points.mean(axis=0)
+    q = points - origin
+    A = np.column_stack([q, np.ones(len(q))])
+    rhs = -(q * q).sum(axis=1)
+    sol, _, rank, _ = np.linalg.lstsq(A, rhs, rcond=None)
+    if rank < 3:  # collinear (or coincident) points
+        return nan
+    c = -0.5 * sol[:2]
+    r2 = float(c @ c - sol[2])
+    if not (np.isfinite(c).all() and r2 > 0):
+        return nan
+    r = math.sqrt(r2)
+    for _ in range(iterations):
+        d = q - c
+        dist = np.hypot(d[:, 0], d[:, 1])
+        if np.any(dist < 1e-12):
+            break
+        J = np.column_stack([-d / dist[:, None], -np.ones(len(q))])
+        step, *_ = np.linalg.lstsq(J, -(dist - r), rcond=None)
+        c, r = c + step[:2], r + float(step[2])
+        if float(np.abs(step).max()) < 1e-7:
+            break
+    resid = np.hypot(*(q - c).T) - r
+    if not (np.isfinite(c).all() and math.isfinite(r) and r > 0):
+        return nan
+    return origin + c, r, float(np.sqrt(np.mean(resid * resid)))
+
+
+def _arc_circle(points: FloatArray, viewpoint: FloatArray, max_radius: float, arc: ArcFitParams) -> tuple[FloatArray, float] | None:
+    """The least-squares circle of a cluster that is a clean arc bulging towards the viewpoint."""
+    if len(points) < arc.min_points:
+        return None
+    c, r, rms = fit_arc_circle(points, arc.max_iterations)
+    if not (math.isfinite(r) and r <= max_radius and rms <= arc.max_rms and rms <= arc.max_rms_ratio * r):
+        return None
+    # convex towards the viewer: the centre lies beyond the arc, and the arc faces the viewer
+    to_view = viewpoint - c
+    if np.hypot(*to_view) <= np.median(np.hypot(*(points - viewpoint).T)):
+        return None
+    rel = points - c
+    ang = np.arctan2(rel[:, 1], rel[:, 0])
+    mean_dir = math.atan2(float(np.sin(ang).mean()), float(np.cos(ang).mean()))
+    dev = (ang - mean_dir + math.pi) % (2 * math.pi) - math.pi
+    if math.degrees(float(dev.max() - dev.min())) < arc.min_span_deg:
+        return None
+    facing = math.cos(mean_dir) * to_view[0] + math.sin(mean_dir) * to_view[1]
+    if facing < 0.5 * float(np.hypot(*to_view)):
+        return None
+    return c, max(r, float(np.max(np.hypot(*rel.T))))
+
+
+def _fit_cluster(
+    points: FloatArray,
+    cluster_distance: float,
+    max_radius: float,
+    viewpoint: FloatArray | None,
+    arc: ArcFitParams,
+    out: list[tuple[FloatArray, float]],
+    depth: int = 0,
+) -> None:
+    if viewpoint is not None:
+        fitted = _arc_circle(points, viewpoint, max_radius, arc)
+        if fitted is not None:
+            out.append(fitted)
+            return
+    centre, r = enclosing_circle(points)
+    if r <= max_radius or len(points) < 2 or depth > 40:
+        out.append((centre, r))
+        return
+    # too big: cut at the median along the principal axis, then each part's own clusters
+    q = points - points.mean(axis=0)
+    _, _, vt = np.linalg.svd(q, full_matrices=False)
+    t = q @ vt[0]
+    order = np.argsort(t, kind="stable")
+    half = len(points) // 2
+    for part in (points[order[:half]], points[order[half:]]):
+        labels = cluster_labels(part, cluster_distance)
+        for k in range(int(labels.max()) + 1):
+            _fit_cluster(part[labels == k], cluster_distance, max_radius, viewpoint, arc, out, depth + 1)
+
+
+def fit_circles(
+    points: ArrayLike,
+    *,
+    cluster_distance: float,
+    max_circle_radius: float,
+    viewpoint: ArrayLike | None = None,
+    arc_fit: ArcFitParams = DEFAULT_ARC_FIT,
+) -> tuple[FloatArray, FloatArray]:
+    """Obstacle points -> covering circles.
+
+    points: (N,2) [m] in one frame (the world frame); rows with NaN or inf are dropped.
+    cluster_distance: points closer than this [m] belong to one obstacle.
+    max_circle_radius: larger clusters are split until every circle is at most this big [m]
+    (a single cluster smaller than it stays one circle).
+    viewpoint: optional (2,) sensor position [m] in the same frame; enables the arc fit for the
+    near sides of round obstacles.
+    Returns (centres (K,2) [m], radii (K,) [m]); every input point lies inside some circle.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    if p.size == 0:
+        return np.zeros((0, 2)), np.zeros(0)
+    p = p.reshape(-1, 2)
+    p = p[np.isfinite(p).all(axis=1)]
+    if len(p) == 0:
+        return np.zeros((0, 2)), np.zeros(0)
+    if not (cluster_distance > 0 and max_circle_radius > 0):
+        raise ValueError(
+            f"cluster_distance ({cluster_distance}) and max_circle_radius ({max_circle_radius}) must be > 0"
+        )
+    vp = None
+    if viewpoint is not None:
+        vp = np.asarray(viewpoint, dtype=np.float64).reshape(2)
+        if not np.isfinite(vp).all():
+            vp = None
+    labels = cluster_labels(p, cluster_distance)
+    circles: list[tuple[FloatArray, float]] = []
+    for k in range(int(labels.max()) + 1):
+        _fit_cluster(p[labels == k], cluster_distance, max_circle_radius, vp, arc_fit, circles)
+    centres = np.array([c for c, _ in circles], dtype=np.float64).reshape(-1, 2)
+    radii = np.array([r for _, r in circles], dtype=np.float64)
+    return centres, radii

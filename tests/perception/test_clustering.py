@@ -1,0 +1,115 @@
+"""Points -> clusters -> circles."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from robotd.perception.clustering import cluster_labels, fit_arc_circle, fit_circles
+
+
+def ring(centre, r, n=40, a0=0.0, a1=2 * math.pi, noise=0.0, seed=0):
+    a = np.linspace(a0, a1, n)
+    pts = np.stack([centre[0] + r * np.cos(a), centre[1] + r * np.sin(a)], axis=1)
+    return pts + np.random.default_rng(seed).normal(0.0, noise, pts.shape)
+
+
+def covered(points, centres, radii, tol=1e-9):
+    d = np.linalg.norm(points[:, None, :] - centres[None, :, :], axis=2) - radii[None, :]
+    return (d.min(axis=1) <= tol).all()
+
+
+def test_two_separate_obstacles_give_two_circles():
+    pts = np.concatenate([ring((2.0, 1.0), 0.3), ring((5.0, -1.0), 0.5)])
+    centres, radii = fit_circles(pts, cluster_distance=0.3, max_circle_radius=1.0)
+    order = np.argsort(centres[:, 0])
+    np.testing.assert_allclose(centres[order], [[2.0, 1.0], [5.0, -1.0]], atol=0.02)
+    np.testing.assert_allclose(radii[order], [0.3, 0.5], atol=0.02)
+
+
+def test_l_shaped_cluster_is_split_into_several_circles():
+    arm1 = np.stack([np.linspace(0.0, 2.0, 41), np.zeros(41)], axis=1)
+    arm2 = np.stack([np.zeros(41), np.linspace(0.0, 2.0, 41)], axis=1)
+    pts = np.concatenate([arm1, arm2])
+    assert len(np.unique(cluster_labels(pts, 0.2))) == 1  # one cluster to begin with
+    centres, radii = fit_circles(pts, cluster_distance=0.2, max_circle_radius=0.6)
+    assert len(radii) >= 4
+    assert (radii <= 0.6 + 1e-9).all()
+    assert covered(pts, centres, radii)
+    # the single enclosing circle would be centred near (1, 1), in the free corner of the L
+    assert np.min(np.linalg.norm(centres - [1.0, 1.0], axis=1)) > 0.5
+
+
+def test_small_cluster_stays_one_circle():
+    pts = ring((0.0, 0.0), 0.2, n=12)
+    centres, radii = fit_circles(pts, cluster_distance=0.3, max_circle_radius=0.5)
+    assert len(radii) == 1 and radii[0] == pytest.approx(0.2, abs=1e-3)
+
+
+def test_bad_and_empty_input():
+    c, r = fit_circles(np.zeros((0, 2)), cluster_distance=0.3, max_circle_radius=0.5)
+    assert c.shape == (0, 2) and r.shape == (0,)
+    pts = np.array([[1.0, 1.0], [np.nan, 2.0], [np.inf, 0.0], [1.1, 1.0]])
+    c, r = fit_circles(pts, cluster_distance=0.3, max_circle_radius=0.5)
+    assert len(r) == 1
+    np.testing.assert_allclose(c[0], [1.05, 1.0], atol=1e-6)
+    c, r = fit_circles(np.array([[3.0, 4.0]]), cluster_distance=0.3, max_circle_radius=0.5)
+    np.testing.assert_allclose(c, [[3.0, 4.0]]) and np.testing.assert_allclose(r, [0.0], atol=1e-6)
+    with pytest.raises(ValueError, match="cluster_distance"):
+        fit_circles(pts, cluster_distance=0.0, max_circle_radius=0.5)
+
+
+def test_arc_fit_puts_the_centre_behind_the_visible_side():
+    viewpoint = np.array([0.0, 0.0])
+    centre, r = np.array([2.0, 0.0]), 0.4
+    # the side facing the viewpoint: angles around pi (the near side), with 5 mm noise
+    arc = ring(centre, r, n=30, a0=math.pi - 1.2, a1=math.pi + 1.2, noise=0.005, seed=3)
+    c_mec, r_mec = fit_circles(arc, cluster_distance=0.2, max_circle_radius=1.0)
+    c_arc, r_arc = fit_circles(arc, cluster_distance=0.2, max_circle_radius=1.0, viewpoint=viewpoint)
+    err_mec = np.linalg.norm(c_mec[0] - centre)
+    err_arc = np.linalg.norm(c_arc[0] - centre)
+    assert err_mec > 0.1  # the enclosing circle sits on the chord, in front of the centre
+    assert err_arc < 0.03
+    assert r_arc[0] == pytest.approx(r, abs=0.03)
+    assert covered(arc, c_arc, r_arc)
+
+
+def test_arc_fit_refuses_concave_arcs():
+    # an ultrasonic beam's points: an arc centred on the sensor, concave towards it
+    sensor = np.array([0.0, 0.0])
+    arc = ring(sensor, 1.5, n=15, a0=-0.25, a1=0.25)
+    c_vp, r_vp = fit_circles(arc, cluster_distance=0.3, max_circle_radius=1.0, viewpoint=sensor)
+    c, r = fit_circles(arc, cluster_distance=0.3, max_circle_radius=1.0)
+    np.testing.assert_allclose(c_vp, c) and np.testing.assert_allclose(r_vp, r)
+    assert np.linalg.norm(c_vp[0]) > 1.3  # nowhere near the sensor
+
+
+def test_least_squares_circle_is_exact_on_exact_points():
+    c, r, rms = fit_arc_circle(ring((-3.0, 7.0), 0.8, n=9, a0=0.3, a1=1.9))
+    np.testing.assert_allclose(c, [-3.0, 7.0], atol=1e-9)
+    assert r == pytest.approx(0.8, abs=1e-9) and rms < 1e-9
+    _, r_line, _ = fit_arc_circle(np.stack([np.arange(5.0), np.zeros(5)], axis=1))
+    assert math.isnan(r_line)  # collinear: no circle
+
+
+finite = st.floats(-20.0, 20.0, allow_nan=False, width=64)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    pts=arrays(np.float64, st.tuples(st.integers(1, 120), st.just(2)), elements=finite),
+    cluster_distance=st.floats(0.05, 3.0),
+    max_r=st.floats(0.1, 5.0),
+    use_viewpoint=st.booleans(),
+)
+def test_every_point_is_covered_and_no_circle_is_too_big(pts, cluster_distance, max_r, use_viewpoint):
+    vp = np.array([0.5, -0.5]) if use_viewpoint else None
+    centres, radii = fit_circles(pts, cluster_distance=cluster_distance, max_circle_radius=max_r, viewpoint=vp)
+    assert centres.shape == (len(radii), 2)
+    assert covered(pts, centres, radii, tol=1e-7)
+    assert (radii <= max_r + 1e-7).all()
