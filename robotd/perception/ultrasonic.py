@@ -1,0 +1,159 @@
+"""Ultrasonic ranges -> obstacle points and free space, in the world frame. Pure numpy, no I/O.
+
+An ultrasonic sensor reports the nearest echo anywhere in its beam cone, not a direction. So a
+range r becomes an arc of points at distance r spanning the cone (the obstacle touches the arc
+somewhere), and everything in the cone well inside the arc is free space: nothing was there, or
+it would have answered first.
+
+Range semantics (what `UltrasonicDriver.ranges()` returns): a finite value in [min_range,
+max_range] is an echo [m]; +inf means nothing within max_range (no points, the whole cone up to
+max_range is free); nan means no information (stale, never heard, blind zone: no points, no free
+space). Frames: mount poses in base_link, robot pose and results in the world (map/odom) frame,
+REP-103; metres and radians.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hal.ultrasonic.config import UltrasonicSensorConfig
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+BoolArray = NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class UltrasonicArray:
+    """S sensors: names, mounts (S, 3) x, y, yaw in base_link [m, rad], half-angles (S,) [rad],
+    min_range and max_range (S,) [m]."""
+
+    names: tuple[str, ...]
+    mounts: FloatArray
+    half_angles: FloatArray
+    min_range: FloatArray
+    max_range: FloatArray
+
+    @staticmethod
+    def from_configs(sensors: Sequence[UltrasonicSensorConfig]) -> "UltrasonicArray":
+        return UltrasonicArray(
+            names=tuple(s.name for s in sensors),
+            mounts=np.array([[s.mount.x, s.mount.y, s.mount.yaw] for s in sensors], dtype=float).reshape(-1, 3),
+            half_angles=np.array([s.cone_half_angle for s in sensors], dtype=float),
+            min_range=np.array([s.min_range for s in sensors], dtype=float),
+            max_range=np.array([s.max_range for s in sensors], dtype=float),
+        )
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    def ranges_from(self, readings: Mapping[str, float]) -> tuple[FloatArray, list[str]]:
+        """(S,) ranges in sensor order from a name -> range mapping (missing or unusable: nan),
+        and the names in the mapping that are not sensors of this array."""
+        out = np.full(len(self.names), np.nan)
+        for i, name in enumerate(self.names):
+            value = readings.get(name, math.nan)
+            try:
+                out[i] = float(value)
+            except (TypeError, ValueError):
+                out[i] = math.nan
+        unknown = [n for n in readings if n not in self.names]
+        return out, unknown
+
+    def sensor_poses(self, pose: ArrayLike) -> FloatArray:
+        """(S, 3) x, y, yaw of every sensor in the world frame for the robot pose (3,)."""
+        x, y, yaw = np.asarray(pose, dtype=float)[:3]
+        c, s = math.cos(yaw), math.sin(yaw)
+        mx, my, myaw = self.mounts.T
+        return np.stack([x + c * mx - s * my, y + s * mx + c * my, yaw + myaw], axis=1)
+
+    def echoes(self, ranges: ArrayLike) -> BoolArray:
+        """(S,) True where the range is an echo inside [min_range, max_range]."""
+        r = np.asarray(ranges, dtype=float)
+        with np.errstate(invalid="ignore"):
+            return np.isfinite(r) & (r >= self.min_range) & (r <= self.max_range)
+
+
+def beam_points(
+    array: UltrasonicArray, ranges: ArrayLike, pose: ArrayLike, points_per_beam: int = 9
+) -> tuple[FloatArray, IntArray]:
+    """Obstacle points: for every echo, points_per_beam points on the arc at the measured range
+    spanning the cone, evenly in angle. Returns (P, 2) world-frame points [m] and (P,) the index
+    of the sensor each point came from. No points for inf / nan / out-of-limits ranges."""
+    r = np.asarray(ranges, dtype=float)
+    hit = np.flatnonzero(array.echoes(r))
+    if hit.size == 0:
+        return np.zeros((0, 2)), np.zeros(0, dtype=np.intp)
+    poses = array.sensor_poses(pose)[hit]
+    spread = np.linspace(-1.0, 1.0, points_per_beam) if points_per_beam > 1 else np.zeros(1)
+    angles = poses[:, 2:3] + array.half_angles[hit, None] * spread[None, :]  # (H, n)
+    rr = r[hit, None]
+    pts = np.stack([poses[:, 0:1] + rr * np.cos(angles), poses[:, 1:2] + rr * np.sin(angles)], axis=-1)
+    return pts.reshape(-1, 2), np.repeat(hit, spread.size)
+
+
+def free_space_limits(array: UltrasonicArray, ranges: ArrayLike, margin: float) -> FloatArray:
+    """(S,) how far each cone is known to be empty [m]: r cos(half) - margin for an echo at r (the
+    arc's chord, so a circle fitted to the arc itself is never inside), max_range - margin for
+    nothing in range, -inf (nothing known) for nan or out-of-limits values."""
+    r = np.asarray(ranges, dtype=float)
+    echo = array.echoes(r)
+    limit = np.full(r.shape, -np.inf)
+    limit[echo] = r[echo] * np.cos(array.half_angles[echo]) - margin
+    none = np.isposinf(r)
+    limit[none] = array.max_range[none] - margin
+    return limit
+
+
+def beam_free(
+    array: UltrasonicArray, ranges: ArrayLike, pose: ArrayLike, points: ArrayLike, margin: float = 0.15
+) -> BoolArray:
+    """(N,) True for world-frame points [m] that some sensor's beam shows to be empty: inside its
+    cone, beyond its min_range, and short of `free_space_limits`."""
+    p = np.asarray(points, dtype=float).reshape(-1, 2)
+    if p.shape[0] == 0 or len(array) == 0:
+        return np.zeros(p.shape[0], dtype=bool)
+    limit = free_space_limits(array, ranges, margin)
+    known = np.isfinite(limit)
+    if not known.any():
+        return np.zeros(p.shape[0], dtype=bool)
+    poses = array.sensor_poses(pose)[known]
+    rel = p[:, None, :] - poses[None, :, :2]  # (N, S', 2)
+    rho = np.hypot(rel[..., 0], rel[..., 1])
+    bearing = np.arctan2(rel[..., 1], rel[..., 0]) - poses[None, :, 2]
+    bearing = (bearing + np.pi) % (2.0 * np.pi) - np.pi
+    inside = (
+        (np.abs(bearing) <= array.half_angles[known])
+        & (rho >= array.min_range[known])
+        & (rho <= limit[known])
+    )
+    return inside.any(axis=1)
+
+
+def arcs_explained(
+    array: UltrasonicArray, ranges: ArrayLike, pose: ArrayLike, points: ArrayLike, tolerance: float
+) -> BoolArray:
+    """(S,) True for echoes that some of the given world-frame points [m] account for: a point at
+    the measured range (within tolerance) inside the cone (widened by tolerance at that range).
+    Used to drop an arc when the camera already located the obstacle that caused it."""
+    r = np.asarray(ranges, dtype=float)
+    p = np.asarray(points, dtype=float).reshape(-1, 2)
+    echo = array.echoes(r)
+    out = np.zeros(len(array), dtype=bool)
+    if p.shape[0] == 0 or not echo.any():
+        return out
+    idx = np.flatnonzero(echo)
+    poses = array.sensor_poses(pose)[idx]
+    rel = p[:, None, :] - poses[None, :, :2]
+    rho = np.hypot(rel[..., 0], rel[..., 1])
+    bearing = np.arctan2(rel[..., 1], rel[..., 0]) - poses[None, :, 2]
+    bearing = (bearing + np.pi) % (2.0 * np.pi) - np.pi
+    widened = array.half_angles[idx] + tolerance / np.maximum(r[idx], tolerance)
+    near = (np.abs(rho - r[idx]) <= tolerance) & (np.abs(bearing) <= widened)
+    out[idx] = near.any(axis=0)
+    return out

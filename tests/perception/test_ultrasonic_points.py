@@ -1,0 +1,108 @@
+"""Ultrasonic geometry: ranges -> world-frame arc points and free space, hand-computed."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hal.ultrasonic import MountPose, UltrasonicSensorConfig, paper_layout
+from robotd.perception.ultrasonic import (
+    UltrasonicArray,
+    arcs_explained,
+    beam_free,
+    beam_points,
+    free_space_limits,
+)
+
+# Robot at (1, 2) facing +y; sensor 0.375 m ahead and 0.1 m left of base_link, looking ahead.
+POSE = np.array([1.0, 2.0, math.pi / 2])
+SENSOR_XY = (0.9, 2.375)  # (1 - 0.1, 2 + 0.375)
+
+
+def array(**kw: float) -> UltrasonicArray:
+    cfg = UltrasonicSensorConfig(
+        name="front", mount=MountPose(x=0.375, y=0.1, yaw=0.0), cone_half_angle=math.radians(15), **kw
+    )
+    return UltrasonicArray.from_configs([cfg])
+
+
+def test_arc_points_for_a_known_pose_and_mount() -> None:
+    pts, sensor = beam_points(array(), [2.0], POSE, points_per_beam=3)
+    c75, s75 = math.cos(math.radians(75)), math.sin(math.radians(75))
+    expected = [
+        (0.9 + 2 * c75, 2.375 + 2 * s75),  # beam axis - 15 deg = 75 deg in the world
+        (0.9, 4.375),  # on the axis
+        (0.9 - 2 * c75, 2.375 + 2 * s75),  # 105 deg
+    ]
+    assert pts == pytest.approx(np.array(expected), abs=1e-12)
+    assert sensor.tolist() == [0, 0, 0]
+
+
+def test_every_arc_point_is_at_the_measured_range_inside_the_cone() -> None:
+    arr = UltrasonicArray.from_configs(paper_layout())
+    pose = np.array([3.0, -1.0, 0.7])
+    ranges = np.array([1.0, 2.5, 0.3, 3.9])
+    pts, sensor = beam_points(arr, ranges, pose, points_per_beam=9)
+    assert pts.shape == (36, 2)
+    sp = arr.sensor_poses(pose)[sensor]
+    rel = pts - sp[:, :2]
+    assert np.hypot(*rel.T) == pytest.approx(ranges[sensor])
+    bearing = (np.arctan2(rel[:, 1], rel[:, 0]) - sp[:, 2] + np.pi) % (2 * np.pi) - np.pi
+    assert np.all(np.abs(bearing) <= arr.half_angles[sensor] + 1e-12)
+    assert bearing.min() == pytest.approx(-math.radians(15)) and bearing.max() == pytest.approx(math.radians(15))
+
+
+@pytest.mark.parametrize("value", [math.inf, math.nan, 4.5, 0.1, -1.0])
+def test_no_points_without_an_echo_in_range(value: float) -> None:
+    pts, sensor = beam_points(array(), [value], POSE)
+    assert pts.shape == (0, 2) and sensor.shape == (0,)
+
+
+def test_free_space_inside_the_cone_short_of_the_echo() -> None:
+    arr = array()
+    # free up to 2 cos(15 deg) - 0.15 = 1.782 m from the sensor along the cone
+    assert free_space_limits(arr, [2.0], 0.15) == pytest.approx([2 * math.cos(math.radians(15)) - 0.15])
+    b20 = math.radians(90 + 20)
+    q = np.array(
+        [
+            (0.9, 2.375 + 1.0),  # on the axis, 1 m out: free
+            (0.9, 2.375 + 1.9),  # just short of the echo, beyond the chord: not known free
+            (0.9 + 1.0 * math.cos(b20), 2.375 + 1.0 * math.sin(b20)),  # 20 deg off the axis: outside the cone
+            (0.9, 2.375 + 0.1),  # in the blind zone (min_range 0.2)
+            (0.9, 2.375 - 1.0),  # behind the sensor
+        ]
+    )
+    assert beam_free(arr, [2.0], POSE, q).tolist() == [True, False, False, False, False]
+
+
+def test_nothing_in_range_frees_the_cone_up_to_max_range() -> None:
+    arr = array()
+    q = np.array([(0.9, 2.375 + 3.8), (0.9, 2.375 + 3.9)])
+    assert beam_free(arr, [math.inf], POSE, q).tolist() == [True, False]  # max_range 4 - margin 0.15
+
+
+def test_no_information_frees_nothing() -> None:
+    arr = array()
+    q = np.array([(0.9, 3.0)])
+    assert beam_free(arr, [math.nan], POSE, q).tolist() == [False]
+    assert beam_free(arr, [0.1], POSE, q).tolist() == [False]  # a blind-zone value is not an echo
+
+
+def test_ranges_from_a_mapping() -> None:
+    arr = UltrasonicArray.from_configs(paper_layout())
+    ranges, unknown = arr.ranges_from({"left": 1.5, "right": math.inf, "rear": 2.0, "front_left": "x"})  # type: ignore[dict-item]
+    assert ranges[2] == 1.5 and ranges[3] == math.inf
+    assert math.isnan(ranges[0]) and math.isnan(ranges[1])  # unusable and missing
+    assert unknown == ["rear"]
+
+
+def test_an_arc_is_explained_by_a_point_at_its_range_in_its_cone() -> None:
+    arr = array()
+    assert arcs_explained(arr, [2.0], POSE, [(0.9, 2.375 + 2.05)], 0.15).tolist() == [True]
+    assert arcs_explained(arr, [2.0], POSE, [(0.9, 2.375 + 1.5)], 0.15).tolist() == [False]  # too near
+    off = math.radians(90 + 30)
+    far_side = (0.9 + 2.0 * math.cos(off), 2.375 + 2.0 * math.sin(off))
+    assert arcs_explained(arr, [2.0], POSE, [far_side], 0.15).tolist() == [False]  # outside the cone
+    assert arcs_explained(arr, [math.inf], POSE, [(0.9, 4.4)], 0.15).tolist() == [False]  # no echo
