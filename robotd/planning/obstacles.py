@@ -109,12 +109,23 @@ class ObstacleSet:
         return ObstacleSet(self.center[i], self.semi_axes[i], self.exponents[i], self.yaw[i], self.velocity[i])
 
     def inflated(self, margin: float) -> "ObstacleSet":
-        """Grow every semi-axis by margin [m] (robot radius + safety margin).
+        """The set grown to contain each obstacle's Minkowski sum with a disc of radius margin [m]
+        (robot radius + safety margin).
 
-        For a circle this is exact (R = r_obs + r_link, eq 12). For a superquadric the shape with
-        semi-axes h + margin contains the Minkowski sum with a disc of that radius (tested).
+        A circle's radius grows by margin: R = r_obs + r_link, eq 12, exact. A superquadric with
+        semi-axes h + margin does not in general contain the offset shape (an ellipse's offset is
+        rounder at its tips), so its semi-axes are (h + margin) scaled by the smallest λ >= 1 that
+        takes every sampled offset point inside: λ = max F'(p)^(1/(2 min(m, n))), with F' the shape
+        function of semi-axes h + margin, plus 0.2 % for what lies between the samples.
         """
-        return ObstacleSet(self.center, self.semi_axes + margin, self.exponents, self.yaw, self.velocity)
+        if margin <= 0 or len(self) == 0:
+            return self
+        grown = self.semi_axes + margin
+        circle = (self.exponents[:, 0] == 1) & (self.exponents[:, 1] == 1) & (self.semi_axes[:, 0] == self.semi_axes[:, 1])
+        if not np.all(circle):
+            k = np.flatnonzero(~circle)
+            grown[k] *= _superquadric_offset_scale(self.semi_axes[k], self.exponents[k], margin)[:, None]
+        return ObstacleSet(self.center, grown, self.exponents, self.yaw, self.velocity)
 
     def at(self, t: float) -> "ObstacleSet":
         """The set with centres moved to time t [s] (constant velocity)."""
@@ -134,6 +145,25 @@ class ObstacleSet:
             and np.all(np.isfinite(self.yaw))
             and np.all(np.isfinite(self.velocity))
         )
+
+
+def _superquadric_offset_scale(h: FloatArray, e: FloatArray, margin: float, samples: int = 256) -> FloatArray:
+    """(K,) λ >= 1 such that semi-axes λ (h + margin) contain the margin-offset of each shape."""
+    t = np.linspace(0.0, 2.0 * np.pi, samples, endpoint=False)
+    c, s = np.cos(t), np.sin(t)
+    m, n = e[:, 0:1], e[:, 1:2]
+    # surface points in the obstacle frame and the outward normals (the gradient of F)
+    x = h[:, 0:1] * np.sign(c) * np.abs(c) ** (1.0 / m)
+    y = h[:, 1:2] * np.sign(s) * np.abs(s) ** (1.0 / n)
+    gx = 2 * m * np.abs(x / h[:, 0:1]) ** (2 * m - 1) * np.sign(x) / h[:, 0:1]
+    gy = 2 * n * np.abs(y / h[:, 1:2]) ** (2 * n - 1) * np.sign(y) / h[:, 1:2]
+    norm = np.maximum(np.hypot(gx, gy), 1e-300)
+    ox = x + margin * gx / norm
+    oy = y + margin * gy / norm
+    g = h + margin
+    f = np.abs(ox / g[:, 0:1]) ** (2 * m) + np.abs(oy / g[:, 1:2]) ** (2 * n)
+    lam = np.maximum(f.max(axis=1), 1.0) ** (1.0 / (2.0 * np.minimum(m, n)[:, 0]))
+    return lam * 1.002
 
 
 def _local_ratios(points: FloatArray, obs: ObstacleSet, times: FloatArray | None):

@@ -1,0 +1,75 @@
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from robotd.planning.dynamic_window import dynamic_window, evaluate_rollouts, sample_window, within_wheel_limits
+from robotd.planning.obstacles import ObstacleSet
+from robotd.planning.params import DWAParams, RobotParams
+
+ROBOT = RobotParams()
+DWA = DWAParams()
+
+
+def test_window_is_vs_cap_vd():
+    # v_c = 0.3, ω_c = 0.2, Δt = 0.1: Vd = [0.3 - 0.1, 0.3 + 0.1] x [0.2 - 0.3, 0.2 + 0.3]
+    w = dynamic_window(0.3, 0.2, ROBOT, 0.1)
+    assert (w.v_lo, w.v_hi) == pytest.approx((0.2, 0.4))
+    assert (w.w_lo, w.w_hi) == pytest.approx((-0.1, 0.5))
+    # at top speed Vs caps the window: v <= 0.5; at rest v >= v_min = 0
+    assert dynamic_window(0.48, 0.0, ROBOT, 0.1).v_hi == pytest.approx(0.5)
+    assert dynamic_window(0.0, 0.0, ROBOT, 0.1).v_lo == pytest.approx(0.0)
+    assert dynamic_window(0.0, 1.4, ROBOT, 0.1).w_hi == pytest.approx(1.5)
+
+
+def test_samples_on_the_paper_grid():
+    w = dynamic_window(0.3, 0.0, ROBOT, 0.1)
+    c = sample_window(w, ROBOT, DWA, 0.3, 0.0)
+    vs = np.unique(np.round(c[:, 0], 9))
+    assert vs == pytest.approx([0.2, 0.3, 0.4])
+    ws = np.unique(np.round(c[:, 1], 9))
+    assert np.diff(ws) == pytest.approx(np.full(len(ws) - 1, 0.05))
+
+
+@settings(max_examples=200)
+@given(st.floats(-0.2, 0.7), st.floats(-2.0, 2.0), st.floats(0.02, 0.5))
+def test_every_sample_respects_the_window(v_c, w_c, dt):
+    w = dynamic_window(v_c, w_c, ROBOT, dt)
+    c = sample_window(w, ROBOT, DWA, v_c, w_c)
+    assert np.all(w.contains(c[:, 0], c[:, 1]))
+    assert np.all(c[:, 0] >= ROBOT.v_min - 1e-9) and np.all(c[:, 0] <= ROBOT.v_max + 1e-9)
+    assert np.all(np.abs(c[:, 1]) <= ROBOT.omega_max + 1e-9)
+    assert np.all(within_wheel_limits(c[:, 0], c[:, 1], ROBOT))
+
+
+def test_va_rejects_what_cannot_stop_before_a_wall():
+    # a wall 1.0 m ahead of the front circle's inflated edge; driving straight at 0.5 m/s
+    wall = ObstacleSet.superquadrics([[2.0, 0.0]], [[0.2, 3.0]], [[5.0, 5.0]]).inflated(ROBOT.inflation)
+    dwa = DWAParams(horizon=5.0, rollout_dt=0.1)
+    ev = evaluate_rollouts([0.0, 0.0, 0.0], np.array([[0.5, 0.0], [0.05, 0.0], [0.0, 1.0]]), wall, ROBOT, dwa)
+    # straight at 0.5 m/s hits the inflated wall after ~ (2 - 0.2*λ - 0.3 - 0.25 - 0.3)/0.5 s
+    assert np.isfinite(ev.t_collision[0])
+    assert ev.t_collision[2] == np.inf  # turning in place does not reach the wall
+    # Va: v <= sqrt(2 dist b) with dist = v (t_c - Δt)
+    t_free = ev.t_collision[0] - dwa.window_time
+    assert ev.admissible[0] == (0.5 <= np.sqrt(2 * 0.5 * t_free * ROBOT.decel_max))
+    assert ev.admissible[2]
+
+
+def test_collision_time_and_clearance():
+    obs = ObstacleSet.circles([[3.0, 0.0]], 0.5).inflated(ROBOT.inflation)
+    ev = evaluate_rollouts([0.0, 0.0, 0.0], np.array([[0.5, 0.0]]), obs, ROBOT, DWAParams(horizon=6.0, rollout_dt=0.1))
+    # front circle centre at x = 0.25 + 0.5 t touches R = 0.5 + inflation when 3 - (0.25 + 0.5 t) = R
+    r = 0.5 + ROBOT.inflation
+    t_touch = (3.0 - 0.25 - r) / 0.5
+    assert ev.t_collision[0] == pytest.approx(np.ceil(t_touch / 0.1 - 1e-9) * 0.1, abs=1e-9)
+    assert 0 < ev.clearance[0] < 0.2
+
+
+def test_inside_the_margin_only_deeper_counts():
+    obs = ObstacleSet.circles([[1.0, 0.0]], 0.5).inflated(ROBOT.inflation)
+    # the front circle is already inside the inflated circle: backing away is not a collision
+    ev = evaluate_rollouts([0.0, 0.0, np.pi], np.array([[0.3, 0.0], [0.0, 0.0]]), obs, ROBOT, DWA)
+    assert ev.h0 < 0
+    assert ev.t_collision[0] == np.inf
+    assert ev.admissible.all()
