@@ -4,7 +4,7 @@ hal.motors.odrive_protocol, shared with the driver."""
 
 from .axis import AxisSettings, OdriveAxis
 from .plant import AxisPlant, FirstOrderPlant
-from .twin import OdriveTwin, OdriveTwinConfig
+from .twin import OdriveTwin, OdriveTwinConfig, twin_config_for
 from .world_plant import WheelWorld, WorldPlant
 
 __all__ = [
@@ -16,4 +16,5 @@ __all__ = [
     "OdriveTwinConfig",
     "WheelWorld",
     "WorldPlant",
+    "twin_config_for",
 ]

@@ -29,6 +29,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from firmware_sim.faults import LossyDelayLink
+from hal.motors.config import MotorsConfig
 from hal.motors.odrive_protocol import (
     MAX_NODE_ID,
     WATCHDOG_ERROR_BIT_0_5,
@@ -95,6 +96,18 @@ class OdriveTwinConfig(BaseModel):
             control_mode=self.control_mode,
             bus_voltage=self.bus_voltage,
         )
+
+
+def twin_config_for(motors: MotorsConfig, **overrides: Any) -> OdriveTwinConfig:
+    """The twin that matches a driver configuration: node ids [left, right], the ramp rate in
+    motor turns/s^2, the watchdog error bit; `overrides` set any other OdriveTwinConfig key."""
+    values: dict[str, Any] = {
+        "node_ids": motors.node_ids,
+        "vel_ramp_rate": motors.transmission.rim_limit_to_motor(motors.vel_ramp_rate),
+        "watchdog_error_bit": motors.watchdog_error_bit,
+    }
+    values.update(overrides)
+    return OdriveTwinConfig.model_validate(values)
 
 
 class OdriveTwin:

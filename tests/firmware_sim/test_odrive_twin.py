@@ -3,6 +3,7 @@ cadence, state machine, watchdog, e-stop, ramp and limits, request answers, bad 
 
 from __future__ import annotations
 
+import asyncio
 import uuid
 from collections.abc import Iterator
 
@@ -11,7 +12,8 @@ import numpy as np
 import pytest
 
 from firmware_sim.faults import LossyDelayLink
-from firmware_sim.odrive import FirstOrderPlant, OdriveTwin, OdriveTwinConfig
+from firmware_sim.odrive import FirstOrderPlant, OdriveTwin, OdriveTwinConfig, twin_config_for
+from hal.motors.config import MotorsConfig, WheelTransmission
 from hal.motors.odrive_protocol import (
     AxisError,
     AxisState,
@@ -334,6 +336,38 @@ def test_threaded_runner_answers_in_real_time(buses: tuple[can.BusABC, can.BusAB
         first = host.bus.recv(2.0)
     assert first is not None and decode(first).node_id in (0, 1)
     assert twin.counters["tick_errors"] == 0
+
+
+def test_asyncio_runner_answers(buses: tuple[can.BusABC, can.BusABC]) -> None:
+    twin, host, _ = make(buses)
+
+    async def body() -> can.Message | None:
+        task = asyncio.create_task(twin.run())
+        try:
+            for _ in range(200):
+                if (frame := host.bus.recv(0.0)) is not None:
+                    return frame
+                await asyncio.sleep(0.01)
+            return None
+        finally:
+            task.cancel()
+
+    first = asyncio.run(body())
+    assert first is not None and decode(first).node_id in (0, 1)
+
+
+def test_twin_config_matches_the_driver_config() -> None:
+    motors = MotorsConfig(
+        node_id_left=4,
+        node_id_right=7,
+        vel_ramp_rate=2 * np.pi * 0.2,
+        watchdog_error_bit=0x01000000,
+        transmission=WheelTransmission(gear_ratio=3.0, wheel_radius=0.2),
+    )
+    cfg = twin_config_for(motors, watchdog_timeout=0.2)
+    assert cfg.node_ids == (4, 7)
+    assert cfg.vel_ramp_rate == pytest.approx(3.0)
+    assert cfg.watchdog_error_bit == 0x01000000 and cfg.watchdog_timeout == 0.2
 
 
 def test_first_order_plant_integrates_exactly() -> None:
