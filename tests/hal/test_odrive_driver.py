@@ -351,3 +351,22 @@ def test_injected_bus_and_bus_voltage_request(rig: Rig) -> None:
         bus.shutdown()
 
     scenario(body)
+
+
+def test_encoder_silence_makes_health_stale_not_faulted(rig: Rig) -> None:
+    async def body() -> None:
+        driver = rig.driver()
+        await driver.configure()
+        try:
+            await eventually(lambda: driver.health.state() == "ok", "fresh encoder estimates")
+            with rig.twin._lock:  # the device stops its cyclic encoder messages, heartbeats go on
+                rig.twin.config = rig.twin.config.model_copy(update={"encoder_period": 0.0})
+            await eventually(lambda: driver.health.state() == "stale", "stale encoder estimates")
+            state = driver.state()
+            assert state.health["fault"] is None
+            assert state.left.encoder_age > rig.config.encoder_staleness
+            assert state.left.heartbeat_age < rig.config.heartbeat_timeout
+        finally:
+            await driver.shutdown()
+
+    scenario(body)
