@@ -1,0 +1,332 @@
+"""Tracked obstacle list: detected circles per cycle -> persistent obstacles with velocities.
+
+Each cycle takes the circles detected in it (centres, radii, world frame) and what the sensors
+could see. Per track a constant-velocity Kalman filter (per axis; x and y share one 2x2
+covariance because the noise is isotropic) predicts the centre to the cycle's time; detections
+are assigned to tracks by the Hungarian method (scipy's linear_sum_assignment) on centre
+distance, gated; matched tracks are corrected, unmatched detections start tentative tracks,
+confirmed after `confirm_hits` hits. A track that is not detected although its centre lies where
+a sensor could see it is missed; after `miss_limit` consecutive misses it is forgotten. A track
+outside every sensor's view is remembered (coasting at its velocity) until `max_age` seconds after
+it was last seen.
+
+Velocities: detections flagged `observe_velocity=False` (e.g. circles fitted to an ultrasonic arc,
+which slides along a wall with the robot rather than with the obstacle) correct the position only.
+A velocity is reported only when it is significant: the track has `velocity_min_hits` detections,
+and the speed is at least `static_speed` and at least `velocity_significance` standard deviations
+of its estimate; otherwise the obstacle is reported static (velocity exactly 0).
+
+Units and frames: metres, seconds, m/s, in the world (map/odom) frame of REP-105.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from numpy.typing import ArrayLike, NDArray
+from pydantic import BaseModel, ConfigDict, Field
+from scipy.optimize import linear_sum_assignment
+
+from robotd.planning.obstacles import ObstacleSet
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+Visibility = Callable[[FloatArray], BoolArray]
+"""(N, 2) world-frame points [m] -> (N,) True where some sensor could have seen an obstacle."""
+
+_NO_MATCH = 1e9
+
+
+class TrackerParams(BaseModel):
+    """Association, filtering and life-cycle settings of the tracker."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    gate: float = Field(0.5, gt=0, description="largest centre distance of a detection to a predicted track [m]")
+    gate_radius_factor: float = Field(
+        0.5, ge=0, description="the gate grows by this times the smaller of the two radii"
+    )
+    confirm_hits: int = Field(2, ge=1, description="detections before a track is reported")
+    miss_limit: int = Field(3, ge=1, description="consecutive misses inside the view before a track is forgotten")
+    max_age: float = Field(10.0, gt=0, description="a track not seen for this long is forgotten anyway [s]")
+    tentative_max_age: float = Field(1.0, gt=0, description="an unconfirmed track not seen for this long is dropped [s]")
+    measurement_sigma: float = Field(0.05, gt=0, description="std of a detected centre [m]")
+    acceleration_sigma: float = Field(0.5, gt=0, description="std of an obstacle's acceleration per cycle [m/s^2]")
+    initial_speed_sigma: float = Field(1.0, gt=0, description="std of a new track's velocity [m/s]")
+    static_speed: float = Field(0.1, ge=0, description="speeds below this are reported as 0 [m/s]")
+    velocity_significance: float = Field(2.5, ge=0, description="report a velocity only beyond this many std")
+    velocity_min_hits: int = Field(5, ge=1, description="detections before a track's velocity is reported")
+    max_speed: float = Field(3.0, gt=0, description="reported speeds are clamped to this [m/s]")
+    radius_gain: float = Field(0.5, gt=0, le=1, description="weight of a new detection's radius")
+    max_tracks: int = Field(256, ge=1, description="tracks kept at most (the least recently seen go first)")
+
+
+@dataclass(frozen=True)
+class Track:
+    """One track as reported: id, centre [m], velocity [m/s] (as reported), radius [m] (no margin),
+    confirmed, hits, consecutive misses, and the time it was last seen [s]."""
+
+    id: int
+    centre: tuple[float, float]
+    velocity: tuple[float, float]
+    radius: float
+    confirmed: bool
+    hits: int
+    misses: int
+    last_seen: float
+
+
+def visible_in(*regions: shapely.Geometry) -> Visibility:
+    """A visibility function from shapely regions (e.g. sensor field-of-view polygons)."""
+    union = shapely.union_all(list(regions)) if regions else shapely.Polygon()
+    shapely.prepare(union)
+
+    def visible(points: FloatArray) -> BoolArray:
+        p = np.asarray(points, dtype=float).reshape(-1, 2)
+        return np.asarray(shapely.contains_xy(union, p[:, 0], p[:, 1]), dtype=bool)
+
+    return visible
+
+
+class ObstacleTracker:
+    """The tracked obstacle list. `update()` once per cycle; `obstacles()` for the planner.
+
+    safety_margin [m] is added to every reported radius HERE (the paper's 10-20 % of the robot
+    radius on the fitted circle, section 4.1); detections and `tracks` carry the fitted radius.
+    """
+
+    def __init__(self, params: TrackerParams | None = None, safety_margin: float = 0.0) -> None:
+        if not np.isfinite(safety_margin) or safety_margin < 0:
+            raise ValueError(f"safety_margin must be finite and >= 0, got {safety_margin}")
+        self.params = params or TrackerParams()
+        self.safety_margin = float(safety_margin)
+        self.stats: Counter[str] = Counter()
+        self._t: float | None = None
+        self._next_id = 0
+        self._alloc(0)
+
+    def _alloc(self, n: int) -> None:
+        self._id = np.zeros(n, dtype=np.int64)
+        self._pos = np.zeros((n, 2))
+        self._vel = np.zeros((n, 2))
+        self._cov = np.zeros((n, 2, 2))
+        self._radius = np.zeros(n)
+        self._hits = np.zeros(n, dtype=np.int64)
+        self._misses = np.zeros(n, dtype=np.int64)
+        self._last_seen = np.zeros(n)
+        self._confirmed = np.zeros(n, dtype=bool)
+
+    def reset(self) -> None:
+        """Forget every track (e.g. after the robot was relocalised)."""
+        self._t = None
+        self._alloc(0)
+
+    def __len__(self) -> int:
+        return int(self._id.shape[0])
+
+    # ---------------------------------------------------------------- the cycle
+    def update(
+        self,
+        t: float,
+        centres: ArrayLike,
+        radii: ArrayLike,
+        visible: Visibility | None = None,
+        observe_velocity: ArrayLike | None = None,
+    ) -> ObstacleSet:
+        """Advance to time t [s] with this cycle's detections and return `obstacles()`.
+
+        centres (K, 2) [m] and radii (K,) [m] in the world frame; visible: where the sensors could
+        see this cycle (None: nowhere, so nothing is forgotten except by age); observe_velocity
+        (K,) bool, default all True. Bad rows (non-finite, negative radius) are dropped and
+        counted in `stats`; a bad or backwards time is counted and treated as no elapsed time.
+        """
+        if not np.isfinite(t):
+            self.stats["bad_time"] += 1
+            return self.obstacles()
+        dt = 0.0 if self._t is None else t - self._t
+        if dt < 0:
+            self.stats["time_regressed"] += 1
+            dt = 0.0
+        self._t = t if self._t is None else max(self._t, t)
+        c, r, obs_vel = self._clean(centres, radii, observe_velocity)
+        self.stats["cycles"] += 1
+        self.stats["detections"] += len(r)
+
+        self._predict(dt)
+        det_for_track, track_for_det = self._associate(c, r)
+        matched = det_for_track >= 0
+        if matched.any():
+            self._correct(np.flatnonzero(matched), c[det_for_track[matched]], r[det_for_track[matched]],
+                          obs_vel[det_for_track[matched]], t)
+        unmatched = np.flatnonzero(~matched)
+        if unmatched.size and visible is not None:
+            seen = np.asarray(visible(self._pos[unmatched]), dtype=bool).reshape(-1)
+            if seen.shape[0] == unmatched.size:
+                self._misses[unmatched[seen]] += 1
+            else:
+                self.stats["bad_visibility"] += 1
+        self._forget(t)
+        self._spawn(c[track_for_det < 0], r[track_for_det < 0], t)
+        return self.obstacles()
+
+    def _clean(
+        self, centres: ArrayLike, radii: ArrayLike, observe_velocity: ArrayLike | None
+    ) -> tuple[FloatArray, FloatArray, BoolArray]:
+        try:
+            c = np.asarray(centres, dtype=float).reshape(-1, 2)
+            r = np.asarray(radii, dtype=float).reshape(-1)
+            ov = (
+                np.ones(r.shape[0], dtype=bool)
+                if observe_velocity is None
+                else np.asarray(observe_velocity, dtype=bool).reshape(-1)
+            )
+            if c.shape[0] != r.shape[0] or ov.shape[0] != r.shape[0]:
+                raise ValueError("detection arrays disagree in length")
+        except (TypeError, ValueError):
+            self.stats["bad_detections"] += 1
+            return np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=bool)
+        good = np.isfinite(c).all(axis=1) & np.isfinite(r) & (r >= 0)
+        if not good.all():
+            self.stats["dropped_detections"] += int((~good).sum())
+        return c[good], r[good], ov[good]
+
+    def _predict(self, dt: float) -> None:
+        if dt == 0.0 or len(self) == 0:
+            return
+        self._pos += self._vel * dt
+        f = np.array([[1.0, dt], [0.0, 1.0]])
+        g = np.array([0.5 * dt * dt, dt])
+        q = self.params.acceleration_sigma**2 * np.outer(g, g)
+        self._cov = f @ self._cov @ f.T + q
+
+    def _associate(self, c: FloatArray, r: FloatArray) -> tuple[np.ndarray, np.ndarray]:
+        """det_for_track (T,) detection index or -1; track_for_det (K,) track index or -1."""
+        n_tracks, n_det = len(self), c.shape[0]
+        det_for_track = np.full(n_tracks, -1, dtype=np.intp)
+        track_for_det = np.full(n_det, -1, dtype=np.intp)
+        if n_tracks == 0 or n_det == 0:
+            return det_for_track, track_for_det
+        dist = np.hypot(self._pos[:, None, 0] - c[None, :, 0], self._pos[:, None, 1] - c[None, :, 1])
+        gate = self.params.gate + self.params.gate_radius_factor * np.minimum(self._radius[:, None], r[None, :])
+        allowed = dist <= gate
+        rows, cols = linear_sum_assignment(np.where(allowed, dist, _NO_MATCH))
+        ok = allowed[rows, cols]
+        det_for_track[rows[ok]] = cols[ok]
+        track_for_det[cols[ok]] = rows[ok]
+        return det_for_track, track_for_det
+
+    def _correct(self, idx: np.ndarray, z: FloatArray, zr: FloatArray, obs_vel: BoolArray, t: float) -> None:
+        p = self._cov[idx]  # (m, 2, 2)
+        rvar = self.params.measurement_sigma**2
+        s = p[:, 0, 0] + rvar
+        k0 = p[:, 0, 0] / s
+        k1 = np.where(obs_vel, p[:, 1, 0] / s, 0.0)
+        innov = z - self._pos[idx]
+        self._pos[idx] += k0[:, None] * innov
+        self._vel[idx] += k1[:, None] * innov
+        # Joseph form (valid for the position-only gain too): P = A P A^T + K R K^T, A = I - K H
+        a = np.zeros_like(p)
+        a[:, 0, 0] = 1.0 - k0
+        a[:, 1, 0] = -k1
+        a[:, 1, 1] = 1.0
+        kk = np.stack([np.stack([k0 * k0, k0 * k1], axis=-1), np.stack([k1 * k0, k1 * k1], axis=-1)], axis=-2)
+        self._cov[idx] = a @ p @ np.swapaxes(a, 1, 2) + rvar * kk
+        self._radius[idx] += self.params.radius_gain * (zr - self._radius[idx])
+        self._hits[idx] += 1
+        self._misses[idx] = 0
+        self._last_seen[idx] = t
+        self._confirmed[idx] |= self._hits[idx] >= self.params.confirm_hits
+
+    def _forget(self, t: float) -> None:
+        pr = self.params
+        age = t - self._last_seen
+        drop = (
+            (self._confirmed & (self._misses >= pr.miss_limit))
+            | (~self._confirmed & (self._misses >= 1))
+            | (age > pr.max_age)
+            | (~self._confirmed & (age > pr.tentative_max_age))
+        )
+        if drop.any():
+            self.stats["forgotten"] += int((drop & self._confirmed).sum())
+            self.stats["dropped_tentative"] += int((drop & ~self._confirmed).sum())
+            self._keep(np.flatnonzero(~drop))
+
+    def _spawn(self, c: FloatArray, r: FloatArray, t: float) -> None:
+        n = c.shape[0]
+        if n == 0:
+            return
+        pr = self.params
+        cov = np.zeros((n, 2, 2))
+        cov[:, 0, 0] = pr.measurement_sigma**2
+        cov[:, 1, 1] = pr.initial_speed_sigma**2
+        ids = np.arange(self._next_id, self._next_id + n)
+        self._next_id += n
+        self._id = np.concatenate([self._id, ids])
+        self._pos = np.concatenate([self._pos, c])
+        self._vel = np.concatenate([self._vel, np.zeros((n, 2))])
+        self._cov = np.concatenate([self._cov, cov])
+        self._radius = np.concatenate([self._radius, r])
+        self._hits = np.concatenate([self._hits, np.ones(n, dtype=np.int64)])
+        self._misses = np.concatenate([self._misses, np.zeros(n, dtype=np.int64)])
+        self._last_seen = np.concatenate([self._last_seen, np.full(n, t)])
+        self._confirmed = np.concatenate([self._confirmed, np.full(n, pr.confirm_hits <= 1)])
+        self.stats["spawned"] += n
+        if len(self) > pr.max_tracks:
+            self.stats["track_overflow"] += len(self) - pr.max_tracks
+            order = np.argsort(-self._last_seen, kind="stable")[: pr.max_tracks]
+            self._keep(np.sort(order))
+
+    def _keep(self, idx: np.ndarray) -> None:
+        for name in ("_id", "_pos", "_vel", "_cov", "_radius", "_hits", "_misses", "_last_seen", "_confirmed"):
+            setattr(self, name, getattr(self, name)[idx])
+
+    # ---------------------------------------------------------------- output
+    def reported_velocity(self) -> FloatArray:
+        """(T,) velocities as reported [m/s]: 0 unless significant, clamped to max_speed."""
+        pr = self.params
+        speed = np.hypot(self._vel[:, 0], self._vel[:, 1])
+        sigma = np.sqrt(np.maximum(self._cov[:, 1, 1], 0.0))
+        significant = (
+            (speed >= pr.static_speed)
+            & (speed >= pr.velocity_significance * sigma)
+            & (speed > 0)
+            & (self._hits >= pr.velocity_min_hits)
+        )
+        scale = np.where(significant, np.minimum(1.0, pr.max_speed / np.where(speed > 0, speed, 1.0)), 0.0)
+        return self._vel * scale[:, None]
+
+    def obstacles(self) -> ObstacleSet:
+        """The confirmed tracks as circles at the last update's time: centre [m], radius + the
+        safety margin [m], reported velocity [m/s]."""
+        keep = self._confirmed
+        if not keep.any():
+            return ObstacleSet.empty()
+        return ObstacleSet.circles(
+            self._pos[keep].copy(), self._radius[keep] + self.safety_margin, self.reported_velocity()[keep]
+        )
+
+    @property
+    def tracks(self) -> list[Track]:
+        """Every track (tentative ones too), for telemetry and tests."""
+        vel = self.reported_velocity()
+        return [
+            Track(
+                id=int(self._id[i]),
+                centre=(float(self._pos[i, 0]), float(self._pos[i, 1])),
+                velocity=(float(vel[i, 0]), float(vel[i, 1])),
+                radius=float(self._radius[i]),
+                confirmed=bool(self._confirmed[i]),
+                hits=int(self._hits[i]),
+                misses=int(self._misses[i]),
+                last_seen=float(self._last_seen[i]),
+            )
+            for i in range(len(self))
+        ]
+
+    def velocity_estimates(self) -> FloatArray:
+        """(T,) the filters' raw velocity estimates [m/s], before significance gating."""
+        return self._vel.copy()

@@ -1,0 +1,215 @@
+"""The tracked obstacle list: association, confirmation, velocity, forgetting, memory, bad input."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import shapely
+
+from robotd.perception.tracker import ObstacleTracker, TrackerParams, visible_in
+
+DT = 0.1
+
+
+def everywhere(points: np.ndarray) -> np.ndarray:
+    return np.ones(len(points), dtype=bool)
+
+
+def nowhere(points: np.ndarray) -> np.ndarray:
+    return np.zeros(len(points), dtype=bool)
+
+
+def test_a_detection_is_reported_once_confirmed_with_the_margin_added() -> None:
+    tr = ObstacleTracker(TrackerParams(confirm_hits=2), safety_margin=0.06)
+    assert len(tr.update(0.0, [[2.0, 1.0]], [0.3])) == 0  # tentative
+    out = tr.update(DT, [[2.0, 1.0]], [0.3])
+    assert len(out) == 1
+    assert out.center[0] == pytest.approx([2.0, 1.0])
+    assert out.semi_axes[0] == pytest.approx([0.36, 0.36])  # fitted 0.3 + margin 0.06
+    assert tr.tracks[0].radius == pytest.approx(0.3)  # tracks keep the fitted radius
+
+
+def test_association_keeps_identities_of_nearby_obstacles() -> None:
+    rng = np.random.default_rng(1)
+    tr = ObstacleTracker()
+    truth = np.array([[2.0, 0.0], [2.0, 0.7], [5.0, 3.0]])
+    ids = None
+    for k in range(40):
+        order = rng.permutation(3)  # detections come in any order
+        tr.update(k * DT, (truth + rng.normal(0, 0.03, truth.shape))[order], np.full(3, 0.2), everywhere)
+        by_pos = sorted(tr.tracks, key=lambda trk: trk.centre[1])  # y: 0, 0.7, 3 apart
+        now = [trk.id for trk in by_pos]
+        assert len(now) == 3
+        ids = ids or now
+        assert now == ids
+    centres = np.array(sorted(trk.centre for trk in tr.tracks))
+    assert centres == pytest.approx(truth[np.lexsort((truth[:, 1], truth[:, 0]))], abs=0.05)
+
+
+def test_two_obstacles_passing_each_other_keep_their_tracks() -> None:
+    tr = ObstacleTracker()
+    for k in range(30):
+        t = k * DT
+        a = (1.0 + 0.5 * t, 0.0)
+        b = (4.0 - 0.5 * t, 0.8)
+        tr.update(t, [b, a] if k % 2 else [a, b], [0.2, 0.2], everywhere)
+    tracks = sorted(tr.tracks, key=lambda trk: trk.centre[1])
+    assert len(tracks) == 2
+    assert tracks[0].velocity == pytest.approx((0.5, 0.0), abs=0.1)
+    assert tracks[1].velocity == pytest.approx((-0.5, 0.0), abs=0.1)
+
+
+def test_velocity_of_a_moving_circle() -> None:
+    rng = np.random.default_rng(2)
+    tr = ObstacleTracker()
+    v = np.array([0.4, -0.3])
+    for k in range(40):
+        t = k * DT
+        out = tr.update(t, [np.array([1.0, 2.0]) + v * t + rng.normal(0, 0.03, 2)], [0.25], everywhere)
+    assert out.velocity[0] == pytest.approx(v, abs=0.08)
+    assert out.center[0] == pytest.approx([1.0, 2.0] + v * 3.9, abs=0.06)
+
+
+def test_static_obstacles_come_out_with_zero_velocity() -> None:
+    # centres jitter by 5 cm (the filter's assumed noise): the raw estimate wanders by about
+    # 0.1 m/s, the reported velocity stays exactly 0 in all but a rare cycle
+    nonzero, cycles, speeds = 0, 0, []
+    for seed in range(10):
+        rng = np.random.default_rng(seed)
+        tr = ObstacleTracker()
+        for k in range(300):
+            out = tr.update(k * DT, [[3.0, 1.0] + rng.normal(0, 0.05, 2)], [0.3], everywhere)
+            if len(out):
+                cycles += 1
+                nonzero += int(np.any(out.velocity != 0.0))
+                speeds.append(float(np.hypot(*out.velocity[0])))
+        assert np.abs(tr.velocity_estimates()).max() > 0.0  # there is something to suppress
+    assert nonzero <= 0.005 * cycles
+    assert np.mean(speeds) < 0.005
+
+
+def test_position_only_detections_do_not_create_a_velocity() -> None:
+    tr = ObstacleTracker()
+    for k in range(30):
+        t = k * DT
+        out = tr.update(t, [[1.0 + 0.5 * t, 0.0]], [0.3], everywhere, observe_velocity=[False])
+    assert out.velocity[0] == pytest.approx([0.0, 0.0])
+    assert tr.velocity_estimates()[0] == pytest.approx([0.0, 0.0])
+    assert out.center[0, 0] == pytest.approx(1.0 + 0.5 * 2.9, abs=0.1)  # the position follows
+
+
+def test_forgotten_after_misses_inside_the_view() -> None:
+    tr = ObstacleTracker(TrackerParams(miss_limit=3))
+    for k in range(5):
+        tr.update(k * DT, [[2.0, 0.0]], [0.3], everywhere)
+    counts = [len(tr.update((5 + k) * DT, np.zeros((0, 2)), np.zeros(0), everywhere)) for k in range(4)]
+    assert counts == [1, 1, 0, 0]
+    assert tr.stats["forgotten"] == 1
+
+
+def test_a_single_detection_in_between_resets_the_misses() -> None:
+    tr = ObstacleTracker(TrackerParams(miss_limit=3))
+    t = 0.0
+    for _ in range(3):
+        tr.update(t, [[2.0, 0.0]], [0.3], everywhere)
+        t += DT
+    for _ in range(2):
+        tr.update(t, np.zeros((0, 2)), np.zeros(0), everywhere)
+        t += DT
+    tr.update(t, [[2.0, 0.0]], [0.3], everywhere)
+    t += DT
+    for _ in range(2):
+        assert len(tr.update(t, np.zeros((0, 2)), np.zeros(0), everywhere)) == 1
+        t += DT
+
+
+def test_remembered_outside_every_view_until_max_age() -> None:
+    tr = ObstacleTracker(TrackerParams(max_age=2.0))
+    for k in range(5):
+        tr.update(k * DT, [[2.0, 0.0]], [0.3], everywhere)
+    last_seen = 4 * DT
+    present = {}
+    for k in range(1, 30):
+        t = last_seen + k * DT
+        present[round(t - last_seen, 1)] = len(tr.update(t, np.zeros((0, 2)), np.zeros(0), nowhere))
+    assert present[1.0] == 1 and present[2.0] == 1
+    assert present[2.1] == 0
+
+
+def test_only_the_tracks_inside_the_view_are_forgotten() -> None:
+    view = visible_in(shapely.box(0.0, -1.0, 3.0, 1.0))  # sees x in [0, 3]
+    tr = ObstacleTracker()
+    for k in range(4):
+        tr.update(k * DT, [[2.0, 0.0], [5.0, 0.0]], [0.3, 0.3], view)
+    for k in range(4, 10):
+        out = tr.update(k * DT, np.zeros((0, 2)), np.zeros(0), view)
+    assert out.center == pytest.approx(np.array([[5.0, 0.0]]))
+
+
+def test_a_moving_track_coasts_out_of_view() -> None:
+    tr = ObstacleTracker()
+    for k in range(30):
+        tr.update(k * DT, [[0.5 * k * DT, 0.0]], [0.2], everywhere)
+    x_last = tr.tracks[0].centre[0]
+    out = tr.update(3.9, np.zeros((0, 2)), np.zeros(0), nowhere)
+    assert out.center[0, 0] == pytest.approx(x_last + 0.5 * 1.0, abs=0.1)
+
+
+def test_unconfirmed_tracks_are_dropped_when_missed_or_old() -> None:
+    tr = ObstacleTracker(TrackerParams(confirm_hits=3, tentative_max_age=0.5))
+    tr.update(0.0, [[1.0, 0.0]], [0.2], everywhere)
+    tr.update(DT, np.zeros((0, 2)), np.zeros(0), everywhere)
+    assert len(tr) == 0
+    tr.update(0.2, [[1.0, 0.0]], [0.2], nowhere)
+    for k in range(1, 7):
+        tr.update(0.2 + k * DT, np.zeros((0, 2)), np.zeros(0), nowhere)
+    assert len(tr) == 0
+    assert tr.stats["dropped_tentative"] == 2
+
+
+def test_a_jump_beyond_the_gate_starts_a_new_track() -> None:
+    tr = ObstacleTracker(TrackerParams(gate=0.5, gate_radius_factor=0.0))
+    for k in range(3):
+        tr.update(k * DT, [[1.0, 0.0]], [0.1], everywhere)
+    first = tr.tracks[0].id
+    tr.update(0.3, [[2.0, 0.0]], [0.1], everywhere)
+    ids = sorted(trk.id for trk in tr.tracks)
+    assert first in ids and len(ids) == 2
+
+
+def test_bad_detections_are_dropped_and_counted() -> None:
+    tr = ObstacleTracker(TrackerParams(confirm_hits=1))
+    out = tr.update(0.0, [[1.0, 0.0], [np.nan, 0.0], [2.0, np.inf], [3.0, 0.0]], [0.2, 0.2, 0.2, -1.0])
+    assert len(out) == 1
+    assert tr.stats["dropped_detections"] == 3
+    tr.update(0.1, [[1.0, 0.0]], [0.2, 0.3])  # lengths disagree
+    assert tr.stats["bad_detections"] == 1
+    tr.update(0.2, "garbage", None)  # type: ignore[arg-type]
+    assert tr.stats["bad_detections"] == 2
+    assert len(tr.obstacles()) == 1 and tr.obstacles().is_finite()
+
+
+def test_bad_and_backward_times_do_not_move_anything() -> None:
+    tr = ObstacleTracker(TrackerParams(confirm_hits=1))
+    for k in range(20):
+        tr.update(k * DT, [[0.5 * k * DT, 0.0]], [0.2], everywhere)
+    before = tr.obstacles().center.copy()
+    tr.update(math.nan, np.zeros((0, 2)), np.zeros(0), everywhere)
+    tr.update(0.5, np.zeros((0, 2)), np.zeros(0), nowhere)  # back in time: no prediction step
+    assert tr.stats["bad_time"] == 1 and tr.stats["time_regressed"] == 1
+    assert tr.obstacles().center == pytest.approx(before)
+
+
+def test_track_count_is_bounded() -> None:
+    tr = ObstacleTracker(TrackerParams(max_tracks=10, confirm_hits=1))
+    xs = np.arange(50, dtype=float)
+    tr.update(0.0, np.column_stack([xs, np.zeros(50)]), np.full(50, 0.1), nowhere)
+    assert len(tr) == 10
+    assert tr.stats["track_overflow"] == 40
+
+
+def test_negative_margin_is_refused() -> None:
+    with pytest.raises(ValueError):
+        ObstacleTracker(safety_margin=-0.1)
