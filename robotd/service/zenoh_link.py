@@ -328,6 +328,9 @@ class CommandServer:
         self._queryable = session.declare_queryable(
             f"robot/{robot_id}/cmd/*", zenoh.handlers.RingChannel(backlog)
         )
+        # Receive on the channel, not the Queryable: a thread blocked in Queryable.recv() holds
+        # the object and undeclare() from another thread then fails ("Already borrowed").
+        self._channel = self._queryable.handler
         self._closed = False
         self._thread = threading.Thread(target=self._run, name=f"commands-{robot_id}", daemon=True)
         self._thread.start()
@@ -354,8 +357,8 @@ class CommandServer:
     def _run(self) -> None:
         while True:
             try:
-                query = self._queryable.recv()
-            except Exception:  # the channel closes when the queryable is undeclared
+                query = self._channel.recv()
+            except Exception:  # "channel is empty and closed" once the queryable is undeclared
                 return
             try:
                 self._serve(query)
