@@ -61,13 +61,15 @@ class SceneView:
 
     outlines: closed obstacle outlines in the world [m] ((M,2), the last vertex may repeat the
     first); heights: their heights [m]; pose: robot (x, y, yaw); bounds: (x0, y0, x1, y1) of the
-    border walls [m], or None for no walls.
+    border walls [m], or None for no walls; colours: optional BGR per obstacle (default: the
+    render parameters' obstacle colour).
     """
 
     outlines: Sequence[FloatArray]
     heights: Sequence[float]
     pose: FloatArray
     bounds: tuple[float, float, float, float] | None = None
+    colours: Sequence[BGR] | None = None
 
 
 @dataclass
@@ -242,7 +244,10 @@ class CameraRenderer:
             A.append(q)
             B.append(np.roll(q, -1, axis=0))
             H.append(np.full(len(q), h))
-            C.append(np.repeat(obstacle[None], len(q), 0))
+            colour = obstacle
+            if view.colours is not None and i < len(view.colours):
+                colour = np.asarray(view.colours[i], np.float64)
+            C.append(np.repeat(colour[None], len(q), 0))
             O.append(np.full(len(q), i))
         if view.bounds is not None:
             x0, y0, x1, y1 = view.bounds
@@ -388,7 +393,10 @@ class CameraRenderer:
                 outline = _ccw(np.asarray(view.outlines[o], dtype=np.float64))
                 poly_w = np.column_stack([outline, np.full(len(outline), float(view.heights[o]))])
                 poly_o = (poly_w - t_wo) @ R_wo
-                colour = np.minimum(np.asarray(p.obstacle_bgr, np.float64) * 1.15, 255.0)
+                base = p.obstacle_bgr
+                if view.colours is not None and o < len(view.colours):
+                    base = view.colours[o]
+                colour = np.minimum(np.asarray(base, np.float64) * 1.15, 255.0)
             if (poly_o[:, 2] < p.near).any():
                 poly_o = _clip_polygon_near(poly_o, p.near)
                 if len(poly_o) < 3:

@@ -1,0 +1,204 @@
+"""Camera driver: `cv2.VideoCapture` read in a background thread that keeps only the newest frame.
+
+The reader thread opens the configured source, reads as fast as the source delivers and keeps
+the newest frame with its capture time and a sequence number; the caller (the daemon's asyncio
+loop) takes it with `latest()`, which never blocks on the device. When the source drops (a read
+fails, the open fails) or stalls (no new frame for `stall_timeout`, which covers a frozen stream
+sending the same picture again and again), the capture is released and reopened after a wait that
+doubles on every failed attempt up to `reopen_backoff_max`, and goes back to the initial wait
+once frames flow again. Health (`hal.health.Health`): updated on every new frame; stale after
+`stale_after` without one; fault set while the source cannot be opened; counters:
+open_attempts, reopen_attempts, open_failures, read_failures, frozen_frames, stall_reopens,
+frames_dropped (replaced by a newer frame before anyone took them), bad_frames.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from hal.health import Health
+
+from .config import BACKENDS, CameraConfig
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One camera frame: image (H,W,3) BGR uint8; seq: 1, 2, ... over the driver's life (new
+    frames only); t_mono: time.monotonic() when the read returned [s]; t_ns: time.time_ns() then."""
+
+    image: NDArray[np.uint8]
+    seq: int
+    t_mono: float
+    t_ns: int
+
+
+class CameraDriver:
+    """Background reader of one OpenCV capture source; start()/stop() are idempotent."""
+
+    def __init__(self, config: CameraConfig | None = None, name: str = "camera",
+                 capture_factory: Callable[[CameraConfig], Any] | None = None) -> None:
+        self.config = config or CameraConfig()
+        self.health = Health(name=name, stale_after=self.config.stale_after)
+        self._open_capture = capture_factory or _open_opencv_capture
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._latest: Frame | None = None
+        self._taken = True
+        self._seq = 0
+        self._backoff = self.config.reopen_backoff_initial
+        self._opened_once = False
+        self.is_open = False
+
+    # --- lifecycle ---------------------------------------------------------------------------
+    def start(self) -> None:
+        """Start the reader thread (no-op if it runs)."""
+        with self._lock:
+            if self._thread is not None and self._thread.is_alive():
+                return
+            self._stop.clear()
+            self._thread = threading.Thread(target=self._run, name=f"{self.health.name}-reader", daemon=True)
+            self._thread.start()
+
+    def stop(self, timeout: float | None = None) -> bool:
+        """Stop the reader and release the source; True when the thread ended within the timeout."""
+        with self._lock:
+            thread = self._thread
+            self._thread = None
+        if thread is None:
+            return True
+        self._stop.set()
+        thread.join(self.config.stop_timeout if timeout is None else timeout)
+        if thread.is_alive():
+            self.health.count("stop_timeouts")
+            return False
+        return True
+
+    @property
+    def running(self) -> bool:
+        t = self._thread
+        return t is not None and t.is_alive()
+
+    # --- caller side -------------------------------------------------------------------------
+    def latest(self) -> Frame | None:
+        """The newest frame (None before the first); never waits for the device."""
+        with self._lock:
+            self._taken = True
+            return self._latest
+
+    def snapshot(self) -> dict[str, Any]:
+        """Health snapshot plus the source, whether it is open and the current reopen wait."""
+        snap = self.health.snapshot()
+        snap.update(source=str(self.config.source), open=self.is_open, backoff_s=round(self._backoff, 3),
+                    last_seq=self._seq)
+        return snap
+
+    # --- reader thread -----------------------------------------------------------------------
+    def _publish(self, image: NDArray[np.uint8], t_mono: float) -> None:
+        with self._lock:
+            if self._latest is not None and not self._taken:
+                self.health.count("frames_dropped")
+            self._seq += 1
+            self._latest = Frame(image=image, seq=self._seq, t_mono=t_mono, t_ns=time.time_ns())
+            self._taken = False
+        self.health.mark_update(t_mono)
+
+    def _wait_backoff(self) -> None:
+        self._stop.wait(self._backoff)
+        self._backoff = min(self._backoff * self.config.reopen_backoff_factor, self.config.reopen_backoff_max)
+
+    def _run(self) -> None:
+        cfg = self.config
+        cap = None
+        prev: NDArray[np.uint8] | None = None
+        last_new = time.monotonic()
+        try:
+            while not self._stop.is_set():
+                if cap is None:
+                    self.health.count("reopen_attempts" if self._opened_once else "open_attempts")
+                    try:
+                        cap = self._open_capture(cfg)
+                    except Exception as exc:  # a backend that raises must not end the thread
+                        cap = None
+                        reason = f"{type(exc).__name__}: {exc}"
+                    else:
+                        reason = "the source did not open"
+                    if cap is None or not cap.isOpened():
+                        if cap is not None:
+                            cap.release()
+                        cap = None
+                        self.health.count("open_failures")
+                        self.health.set_fault(f"cannot open camera source {cfg.source!r}: {reason}")
+                        self._wait_backoff()
+                        continue
+                    self._opened_once = True
+                    self.is_open = True
+                    prev = None
+                    last_new = time.monotonic()
+                try:
+                    ok, image = cap.read()
+                except cv2.error:
+                    ok, image = False, None
+                now = time.monotonic()
+                if not ok or image is None:
+                    self.health.count("read_failures")
+                    cap.release()
+                    cap, self.is_open = None, False
+                    self._wait_backoff()
+                    continue
+                if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
+                    self.health.count("bad_frames")
+                elif cfg.detect_frozen and prev is not None and np.array_equal(image, prev):
+                    self.health.count("frozen_frames")
+                else:
+                    prev = image
+                    last_new = now
+                    self._backoff = cfg.reopen_backoff_initial
+                    self.health.clear_fault()
+                    self._publish(image, now)
+                if now - last_new > cfg.stall_timeout:
+                    self.health.count("stall_reopens")
+                    cap.release()
+                    cap, self.is_open = None, False
+                    self._wait_backoff()
+        finally:
+            if cap is not None:
+                cap.release()
+            self.is_open = False
+
+
+def _open_opencv_capture(cfg: CameraConfig) -> cv2.VideoCapture:
+    """Open the configured source with OpenCV.
+
+    The open/read timeouts are passed to the backends that take them (FFmpeg, GStreamer; OpenCV
+    refuses to open with a parameter the backend does not support), so for 'any' on a path or
+    URL the open is tried with them first and then without. Frame size and rate are requested
+    after the open (devices take them, streams ignore them).
+    """
+    api = getattr(cv2, BACKENDS[cfg.backend])
+    timeouts = [
+        cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, int(cfg.open_timeout * 1000),
+        cv2.CAP_PROP_READ_TIMEOUT_MSEC, int(cfg.read_timeout * 1000),
+    ]
+    if cfg.backend in ("ffmpeg", "gstreamer"):
+        cap = cv2.VideoCapture(cfg.source, api, timeouts)
+    elif cfg.backend == "any" and isinstance(cfg.source, str):
+        cap = cv2.VideoCapture(cfg.source, api, timeouts)
+        if not cap.isOpened():
+            cap.release()
+            cap = cv2.VideoCapture(cfg.source, api)
+    else:
+        cap = cv2.VideoCapture(cfg.source, api)
+    if cap.isOpened():
+        for prop, value in ((cv2.CAP_PROP_FRAME_WIDTH, cfg.frame_width),
+                            (cv2.CAP_PROP_FRAME_HEIGHT, cfg.frame_height), (cv2.CAP_PROP_FPS, cfg.fps)):
+            if value is not None:
+                cap.set(prop, float(value))
+    return cap
