@@ -1,0 +1,299 @@
+"""The perception pipeline: ultrasonic ranges + camera floor points -> the planner's obstacles.
+
+One `PerceptionPipeline.update()` per control cycle (pure computation, no I/O):
+
+1. Ultrasonic ranges become arcs of points at the measured range across each beam
+   (`robotd.perception.ultrasonic`). An arc that a camera point already accounts for (a camera
+   point at that range inside that cone) is dropped: the camera locates the same obstacle far
+   better than an arc as wide as the beam.
+2. The remaining arc points and the camera's floor points are clustered and fitted with circles
+   (`robotd.perception.clustering.fit_circles`: minimum enclosing circles, non-convex clusters
+   split), without any margin.
+3. The circles go to the `ObstacleTracker` with what the sensors could see this cycle: the floor
+   polygon the camera saw free, and the inside of every ultrasonic cone short of its echo. A
+   circle that contains no camera point (fitted to arcs only) updates its track's position but
+   not its velocity: an arc slides along a wall with the robot, not with the obstacle.
+4. The tracker's confirmed tracks come out as `ObstacleSet` circles with the safety margin added
+   (by the tracker) and velocities where they are significant.
+
+Frames and units: the robot pose and every point are in the world (map/odom) frame of REP-105,
+metres and radians; times in seconds on any monotonic clock.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+import shapely
+from numpy.typing import ArrayLike, NDArray
+from pydantic import BaseModel, ConfigDict, Field
+
+from hal.ultrasonic.config import UltrasonicSensorConfig
+from robotd.planning.obstacles import ObstacleSet
+from robotd.planning.params import RobotParams
+
+from .clustering import fit_circles as default_fit_circles
+from .tracker import ObstacleTracker, TrackerParams
+from .ultrasonic import UltrasonicArray, arcs_explained, beam_free, beam_points
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+CircleFitter = Callable[..., tuple[FloatArray, FloatArray]]
+"""fit_circles(points (N,2), *, cluster_distance, max_circle_radius[, viewpoint]) -> (centres (K,2), radii (K,))."""
+
+
+class CameraDetectionLike(Protocol):
+    """What the pipeline reads from robotd.perception.camera_obstacles.CameraDetection."""
+
+    points: FloatArray
+    visible: FloatArray
+    camera_xy: FloatArray
+    reason: str
+
+
+class PerceptionParams(BaseModel):
+    """The daemon's [perception] section."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    points_per_beam: int = Field(9, ge=1, le=64, description="points on each ultrasonic arc")
+    free_space_margin: float = Field(
+        0.15, ge=0, description="free space ends this much short of an echo / a view's edge [m]"
+    )
+    camera_explains_tolerance: float = Field(
+        0.15, ge=0, description="an arc with a camera point within this of it is dropped [m]"
+    )
+    cluster_distance: float = Field(0.3, gt=0, description="points closer than this are one cluster [m]")
+    max_circle_radius: float = Field(0.8, gt=0, description="larger clusters are split into several circles [m]")
+    safety_margin: float | None = Field(
+        None, ge=0, description="added to every fitted radius [m]; None: RobotParams.safety_margin"
+    )
+    tracker: TrackerParams = TrackerParams()
+
+
+@dataclass
+class PerceptionFrame:
+    """What one update saw and produced (for telemetry, figures and tests); world frame [m]."""
+
+    t: float
+    ultrasonic_ranges: FloatArray
+    ultrasonic_points: FloatArray
+    dropped_arcs: BoolArray
+    camera_points: FloatArray
+    centres: FloatArray
+    radii: FloatArray
+    observe_velocity: BoolArray
+    obstacles: ObstacleSet
+    compute_ms: float = 0.0
+    notes: list[str] = field(default_factory=list)
+
+
+class PerceptionPipeline:
+    """Ultrasonic + camera -> tracked obstacles. See the module docstring for the steps.
+
+    sensors: the ultrasonic sensors' configs (mount poses, cones, limits); robot: for the default
+    safety margin; fit_circles: the circle fitter (default: robotd.perception.clustering's).
+    `stats` counts rejected input by reason; `last` is the latest `PerceptionFrame`.
+    """
+
+    def __init__(
+        self,
+        params: PerceptionParams | None = None,
+        sensors: Sequence[UltrasonicSensorConfig] = (),
+        robot: RobotParams | None = None,
+        fit_circles: CircleFitter | None = None,
+    ) -> None:
+        self.params = params or PerceptionParams()
+        robot = robot or RobotParams()
+        margin = robot.safety_margin if self.params.safety_margin is None else self.params.safety_margin
+        self.array = UltrasonicArray.from_configs(list(sensors))
+        self.tracker = ObstacleTracker(self.params.tracker, safety_margin=margin)
+        self.fit_circles: CircleFitter = fit_circles or default_fit_circles
+        self.stats: Counter[str] = Counter()
+        self.last: PerceptionFrame | None = None
+
+    def reset(self) -> None:
+        self.tracker.reset()
+        self.last = None
+
+    def update(
+        self,
+        t: float,
+        pose: ArrayLike,
+        ultrasonic_readings: Mapping[str, float] | None,
+        camera_points: ArrayLike | None = None,
+        *,
+        camera_visible: ArrayLike | None = None,
+        camera_viewpoint: ArrayLike | None = None,
+    ) -> ObstacleSet:
+        """One cycle. t [s]; pose (3,) x, y, yaw of base_link in the world frame;
+        ultrasonic_readings: sensor name -> range [m] (inf: nothing within max_range; nan or
+        missing: no information), as `UltrasonicDriver.ranges()` gives; camera_points (M, 2): the
+        camera's floor contacts in the world frame, None when the camera is down or stale;
+        camera_visible (V, 2): polygon of the floor the camera saw free, world frame (None: no
+        camera visibility this cycle); camera_viewpoint (2,): the camera's floor point in the
+        world frame, which lets fit_circles fit arcs of round obstacles. Returns the tracked
+        obstacles (margin added)."""
+        start = time.perf_counter()
+        p = self.params
+        notes: list[str] = []
+        pose_arr = self._pose(pose)
+        ranges, unknown = self.array.ranges_from(ultrasonic_readings or {})
+        if unknown:
+            self.stats["unknown_sensor"] += len(unknown)
+            notes.append(f"unknown ultrasonic sensors {sorted(map(str, unknown))}")
+        cam = self._points(camera_points, "camera_points")
+        if pose_arr is None:
+            # without a pose nothing can be placed in the world: coast on the tracks
+            notes.append("bad pose: tracks coast")
+            obstacles = self.tracker.update(t, np.zeros((0, 2)), np.zeros(0))
+            self._record(t, ranges, np.zeros((0, 2)), np.zeros(len(self.array), bool), cam, np.zeros((0, 2)),
+                         np.zeros(0), np.zeros(0, bool), obstacles, start, notes)
+            return obstacles
+
+        us_points, us_sensor = beam_points(self.array, ranges, pose_arr, p.points_per_beam)
+        dropped = np.zeros(len(self.array), dtype=bool)
+        if cam is not None and cam.shape[0] and us_points.shape[0]:
+            dropped = arcs_explained(self.array, ranges, pose_arr, cam, p.camera_explains_tolerance)
+            us_points = us_points[~dropped[us_sensor]]
+        points = us_points if cam is None else np.concatenate([us_points, cam])
+
+        centres, radii = self._fit(points, camera_viewpoint if cam is not None else None)
+        observe_velocity = self._contains_any(centres, radii, cam)
+        visible = self._visibility(ranges, pose_arr, camera_visible if cam is not None else None)
+        obstacles = self.tracker.update(t, centres, radii, visible, observe_velocity)
+        self._record(t, ranges, us_points, dropped, cam, centres, radii, observe_velocity, obstacles, start, notes)
+        return obstacles
+
+    def update_with_detection(
+        self,
+        t: float,
+        pose: ArrayLike,
+        ultrasonic_readings: Mapping[str, float] | None,
+        camera: CameraDetectionLike | None,
+    ) -> ObstacleSet:
+        """`update()` from a camera detection (robotd.perception.camera_obstacles.CameraDetection:
+        points, visible, camera_xy, reason); a detection with a reason (a rejected frame) or None
+        counts as no camera this cycle."""
+        if camera is None or camera.reason:
+            if camera is not None:
+                self.stats["camera_rejected"] += 1
+            return self.update(t, pose, ultrasonic_readings, None)
+        return self.update(
+            t, pose, ultrasonic_readings, camera.points, camera_visible=camera.visible, camera_viewpoint=camera.camera_xy
+        )
+
+    # ---------------------------------------------------------------- steps
+    def _pose(self, pose: ArrayLike) -> FloatArray | None:
+        try:
+            arr = np.asarray(pose, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            arr = np.zeros(0)
+        if arr.size < 3 or not np.isfinite(arr[:3]).all():
+            self.stats["bad_pose"] += 1
+            return None
+        return arr[:3]
+
+    def _points(self, points: ArrayLike | None, what: str) -> FloatArray | None:
+        if points is None:
+            return None
+        try:
+            arr = np.asarray(points, dtype=float).reshape(-1, 2)
+        except (TypeError, ValueError):
+            self.stats[f"bad_{what}"] += 1
+            return np.zeros((0, 2))
+        good = np.isfinite(arr).all(axis=1)
+        if not good.all():
+            self.stats[f"dropped_{what}"] += int((~good).sum())
+            arr = arr[good]
+        return arr
+
+    def _fit(self, points: FloatArray, viewpoint: ArrayLike | None) -> tuple[FloatArray, FloatArray]:
+        if points.shape[0] == 0:
+            return np.zeros((0, 2)), np.zeros(0)
+        kw: dict[str, object] = {
+            "cluster_distance": self.params.cluster_distance,
+            "max_circle_radius": self.params.max_circle_radius,
+        }
+        if viewpoint is not None:
+            vp = np.asarray(viewpoint, dtype=float).reshape(-1)
+            if vp.size == 2 and np.isfinite(vp).all():
+                kw["viewpoint"] = vp
+            else:
+                self.stats["bad_camera_viewpoint"] += 1
+        centres, radii = self.fit_circles(points, **kw)
+        return np.asarray(centres, dtype=float).reshape(-1, 2), np.asarray(radii, dtype=float).reshape(-1)
+
+    @staticmethod
+    def _contains_any(centres: FloatArray, radii: FloatArray, points: FloatArray | None) -> BoolArray:
+        """(K,) True for circles that contain at least one of the points."""
+        if points is None or points.shape[0] == 0 or centres.shape[0] == 0:
+            return np.zeros(centres.shape[0], dtype=bool)
+        d2 = ((points[None, :, :] - centres[:, None, :]) ** 2).sum(axis=-1)
+        return (d2 <= (radii[:, None] + 1e-6) ** 2).any(axis=1)
+
+    def _visibility(
+        self, ranges: FloatArray, pose: FloatArray, camera_visible: ArrayLike | None
+    ) -> Callable[[FloatArray], BoolArray]:
+        margin = self.params.free_space_margin
+        region = self._camera_region(camera_visible, margin)
+
+        def visible(q: FloatArray) -> BoolArray:
+            seen = beam_free(self.array, ranges, pose, q, margin)
+            if region is not None:
+                seen |= np.asarray(shapely.contains_xy(region, q[:, 0], q[:, 1]), dtype=bool)
+            return seen
+
+        return visible
+
+    def _camera_region(self, vertices: ArrayLike | None, margin: float) -> shapely.Geometry | None:
+        if vertices is None:
+            return None
+        v = self._points(vertices, "camera_visible")
+        if v is None or v.shape[0] < 3:
+            return None
+        poly = shapely.Polygon(v)
+        if not poly.is_valid:
+            self.stats["invalid_camera_visible"] += 1
+            poly = shapely.make_valid(poly)
+        if margin > 0:
+            poly = poly.buffer(-margin, quad_segs=2)
+        if poly.is_empty:
+            return None
+        shapely.prepare(poly)
+        return poly
+
+    def _record(
+        self,
+        t: float,
+        ranges: FloatArray,
+        us_points: FloatArray,
+        dropped: BoolArray,
+        cam: FloatArray | None,
+        centres: FloatArray,
+        radii: FloatArray,
+        observe_velocity: BoolArray,
+        obstacles: ObstacleSet,
+        start: float,
+        notes: list[str],
+    ) -> None:
+        self.stats["cycles"] += 1
+        self.last = PerceptionFrame(
+            t=float(t) if math.isfinite(t) else math.nan,
+            ultrasonic_ranges=ranges,
+            ultrasonic_points=us_points,
+            dropped_arcs=dropped,
+            camera_points=np.zeros((0, 2)) if cam is None else cam,
+            centres=centres,
+            radii=radii,
+            observe_velocity=observe_velocity,
+            obstacles=obstacles,
+            compute_ms=(time.perf_counter() - start) * 1e3,
+            notes=notes,
+        )

@@ -1,0 +1,198 @@
+"""The perception pipeline on synthetic input: ultrasonic arcs, camera floor points, fusion,
+velocities, forgetting and memory, bad input."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hal.ultrasonic import paper_layout
+from robotd.perception.camera_obstacles import CameraDetection
+from robotd.perception.pipeline import PerceptionParams, PerceptionPipeline
+from robotd.perception.tracker import TrackerParams
+from robotd.planning.params import RobotParams
+
+DT = 0.1
+NONE = {"front_left": math.inf, "front_right": math.inf, "left": math.inf, "right": math.inf}
+
+
+def pipeline(**kw: object) -> PerceptionPipeline:
+    return PerceptionPipeline(PerceptionParams(**kw), sensors=paper_layout())
+
+
+def near_side(centre: tuple[float, float], radius: float, viewpoint: tuple[float, float], n: int = 31) -> np.ndarray:
+    """Floor points on the half of a circle that faces the viewpoint (what a camera sees)."""
+    c = np.asarray(centre, dtype=float)
+    towards = math.atan2(viewpoint[1] - c[1], viewpoint[0] - c[0])
+    a = towards + np.linspace(-math.radians(70), math.radians(70), n)
+    return c + radius * np.column_stack([np.cos(a), np.sin(a)])
+
+
+def fan(origin: tuple[float, float], heading: float, reach: float = 5.0, half: float = math.radians(60)) -> np.ndarray:
+    """A camera's free-floor polygon: a fan from the origin (no obstacle cut-outs)."""
+    a = heading + np.linspace(-half, half, 17)
+    return np.vstack([origin, np.column_stack([origin[0] + reach * np.cos(a), origin[1] + reach * np.sin(a)])])
+
+
+def covered(points: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> bool:
+    d = np.hypot(points[:, None, 0] - centres[None, :, 0], points[:, None, 1] - centres[None, :, 1])
+    return bool((d <= radii[None, :] + 1e-9).any(axis=1).all())
+
+
+def test_ultrasonic_echo_alone_becomes_a_static_obstacle_covering_the_arcs() -> None:
+    pp = pipeline()
+    readings = {**NONE, "front_left": 1.5, "front_right": 1.5}
+    assert len(pp.update(0.0, [0.0, 0.0, 0.0], readings)) == 0  # not confirmed yet
+    out = pp.update(DT, [0.0, 0.0, 0.0], readings)
+    assert len(out) >= 1
+    assert np.all(out.velocity == 0.0)
+    arcs = pp.last.ultrasonic_points
+    assert arcs.shape == (18, 2)
+    assert covered(arcs, out.center, out.semi_axes[:, 0])
+    assert not pp.last.observe_velocity.any()
+
+
+def test_a_wall_sliding_past_a_side_sensor_has_no_velocity() -> None:
+    # driving along +x at 0.5 m/s, a wall at y = 1.2 on the left: the left sensor (y = 0.2 on the
+    # body) reads 1.0 m every cycle; the arc moves with the robot, the wall does not
+    pp = pipeline()
+    for k in range(40):
+        out = pp.update(k * DT, [0.05 * k, 0.0, 0.0], {**NONE, "left": 1.0})
+        assert np.all(out.velocity == 0.0)
+    assert len(out) >= 1
+    assert np.all(np.abs(out.center[:, 1] - 1.2) < 0.1)
+
+
+def test_camera_obstacle_moving_across_gets_its_velocity() -> None:
+    pp = pipeline()
+    v = np.array([0.0, 0.4])
+    truth = np.array([3.0, -1.0])
+    view = (0.25, 0.0)
+    for k in range(40):
+        c = truth + v * k * DT
+        out = pp.update(k * DT, [0.0, 0.0, 0.0], NONE, near_side(tuple(c), 0.3, view),
+                        camera_visible=fan(view, 0.0), camera_viewpoint=view)
+    assert len(out) == 1
+    assert out.velocity[0] == pytest.approx(v, abs=0.1)
+    assert out.center[0] == pytest.approx(truth + v * 3.9, abs=0.1)
+    assert out.semi_axes[0, 0] == pytest.approx(0.3 + RobotParams().safety_margin, abs=0.05)
+    assert pp.last.observe_velocity.all()
+
+
+def test_arcs_the_camera_explains_are_dropped() -> None:
+    # an obstacle of radius 0.3 centred 2.0 m ahead of the front sensors: they echo at its face
+    pp = pipeline()
+    view = (0.25, 0.0)
+    truth = (2.375, 0.0)
+    cam = near_side(truth, 0.3, view)
+    readings = {**NONE, "front_left": 1.71, "front_right": 1.71}
+    for k in range(3):
+        out = pp.update(k * DT, [0.0, 0.0, 0.0], readings, cam, camera_visible=fan(view, 0.0), camera_viewpoint=view)
+    assert pp.last.dropped_arcs.tolist() == [True, True, False, False]
+    assert pp.last.ultrasonic_points.shape == (0, 2)
+    assert len(out) == 1
+    assert out.center[0] == pytest.approx(truth, abs=0.1)
+    # without the camera the same echoes make (wider) obstacles of their own
+    alone = pipeline()
+    for k in range(3):
+        out = alone.update(k * DT, [0.0, 0.0, 0.0], readings)
+    assert alone.last.ultrasonic_points.shape == (18, 2)
+
+
+def test_camera_forgets_what_it_no_longer_sees_where_it_looks() -> None:
+    pp = pipeline(tracker=TrackerParams(miss_limit=3))
+    view = (0.25, 0.0)
+    cam = near_side((3.0, 0.0), 0.3, view)
+    for k in range(5):
+        pp.update(k * DT, [0.0, 0.0, 0.0], NONE, cam, camera_visible=fan(view, 0.0), camera_viewpoint=view)
+    counts = [
+        len(pp.update((5 + k) * DT, [0.0, 0.0, 0.0], NONE, np.zeros((0, 2)), camera_visible=fan(view, 0.0)))
+        for k in range(4)
+    ]
+    assert counts == [1, 1, 0, 0]
+
+
+def test_what_the_camera_no_longer_looks_at_is_remembered() -> None:
+    pp = pipeline()
+    view = (0.25, 0.0)
+    cam = near_side((3.0, 0.0), 0.3, view)
+    for k in range(5):
+        pp.update(k * DT, [0.0, 0.0, 0.0], NONE, cam, camera_visible=fan(view, 0.0), camera_viewpoint=view)
+    # the robot turned around: the camera looks along -x and sees nothing there, the obstacle is
+    # behind it where no sensor looks (had it turned left, the right sensor would look at it)
+    for k in range(5, 30):
+        out = pp.update(k * DT, [0.0, 0.0, math.pi], NONE, np.zeros((0, 2)),
+                        camera_visible=fan((-0.25, 0.0), math.pi))
+    assert len(out) == 1
+    assert out.center[0] == pytest.approx([3.0, 0.0], abs=0.1)
+
+
+def test_camera_down_forgets_nothing() -> None:
+    pp = pipeline()
+    view = (0.25, 0.0)
+    for k in range(5):
+        pp.update(k * DT, [0.0, 0.0, 0.0], NONE, near_side((3.0, 0.0), 0.3, view), camera_visible=fan(view, 0.0))
+    for k in range(5, 20):
+        out = pp.update(k * DT, [0.0, 0.0, 0.0], NONE, None, camera_visible=fan(view, 0.0))  # no camera
+    assert len(out) == 1
+
+
+def test_ultrasonic_free_space_forgets_but_no_information_does_not() -> None:
+    for after, kept in ((math.inf, False), (math.nan, True)):
+        pp = pipeline()
+        for k in range(5):
+            pp.update(k * DT, [0.0, 0.0, 0.0], {**NONE, "left": 1.0})
+        for k in range(5, 10):
+            out = pp.update(k * DT, [0.0, 0.0, 0.0], {**NONE, "left": after})
+        assert (len(out) > 0) == kept, after
+
+
+def test_margin_comes_from_the_robot_unless_configured() -> None:
+    readings = {**NONE, "left": 1.0}
+    radii = {}
+    for margin in (None, 0.0, 0.2):
+        pp = PerceptionPipeline(PerceptionParams(safety_margin=margin), sensors=paper_layout(),
+                                robot=RobotParams(safety_margin=0.1))
+        for k in range(2):
+            out = pp.update(k * DT, [0.0, 0.0, 0.0], readings)
+        radii[margin] = float(out.semi_axes[0, 0])
+        fitted = pp.tracker.tracks[0].radius
+        assert radii[margin] == pytest.approx(fitted + (0.1 if margin is None else margin))
+
+
+def test_bad_input_is_counted_not_raised() -> None:
+    pp = pipeline()
+    view = (0.25, 0.0)
+    cam = near_side((3.0, 0.0), 0.3, view)
+    for k in range(3):
+        pp.update(k * DT, [0.0, 0.0, 0.0], NONE, cam, camera_visible=fan(view, 0.0))
+    out = pp.update(0.3, [np.nan, 0.0, 0.0], NONE, cam)
+    assert pp.stats["bad_pose"] == 1 and len(out) == 1  # coasts
+    pp.update(0.4, [0.0, 0.0], NONE)  # too short
+    assert pp.stats["bad_pose"] == 2
+    pp.update(0.5, [0.0, 0.0, 0.0], {**NONE, "rear": 1.0, "left": "near"})  # type: ignore[dict-item]
+    assert pp.stats["unknown_sensor"] == 1
+    noisy = np.vstack([cam, [[np.nan, 1.0], [np.inf, 0.0]]])
+    pp.update(0.6, [0.0, 0.0, 0.0], NONE, noisy, camera_visible=fan(view, 0.0), camera_viewpoint=[np.nan, 0.0])
+    assert pp.stats["dropped_camera_points"] == 2
+    assert pp.stats["bad_camera_viewpoint"] == 1
+    pp.update(0.7, [0.0, 0.0, 0.0], NONE, "garbage", camera_visible=[[0, 0], [1, 1], [1, 0], [0, 1]])  # type: ignore[arg-type]
+    assert pp.stats["bad_camera_points"] == 1
+    assert pp.stats["invalid_camera_visible"] == 1  # a bow-tie polygon is repaired
+    out = pp.update(0.8, [0.0, 0.0, 0.0], None, cam)
+    assert out.is_finite() and len(out) == 1
+
+
+def test_update_with_a_camera_detection() -> None:
+    pp = pipeline()
+    view = np.array([0.25, 0.0])
+    det = CameraDetection(points=near_side((3.0, 0.0), 0.3, tuple(view)), visible=fan(tuple(view), 0.0),
+                          camera_xy=view)
+    for k in range(3):
+        out = pp.update_with_detection(k * DT, [0.0, 0.0, 0.0], NONE, det)
+    assert len(out) == 1 and out.center[0] == pytest.approx([3.0, 0.0], abs=0.1)
+    pp.update_with_detection(0.3, [0.0, 0.0, 0.0], NONE, CameraDetection(reason="frame of shape None"))
+    assert pp.stats["camera_rejected"] == 1
+    assert len(pp.tracker.obstacles()) == 1  # a rejected frame forgets nothing
