@@ -15,9 +15,9 @@ from numpy.typing import ArrayLike
 
 from . import path as pathlib
 from .dynamic_window import RolloutEvaluation, Window, dynamic_window, evaluate_rollouts, sample_window, within_wheel_limits
-from .kinematics import body_points, wrap_angle
+from .kinematics import wrap_angle
 from .mpa import minimize
-from .obstacles import FloatArray, ObstacleSet, near, pseudo_distance
+from .obstacles import FloatArray, ObstacleSet, near
 from .params import ClassicDWAParams, DWAParams, LocalPlannerParams, RobotParams
 
 _INADMISSIBLE_COST = 1e6
@@ -90,7 +90,7 @@ class LocalPlanner:
             candidates = np.array([[window.v_lo, float(np.clip(0.0, window.w_lo, window.w_hi))]])
         ev = evaluate_rollouts(pose, candidates, local_obs, robot, dwa)
         if self.planner == "classic-dwa":
-            scores = self._score_classic(ev, target.goal, local_obs)
+            scores = self._score_classic(ev, target.goal)
         else:
             scores = self._score_paper(ev, target, prev, window)
         best = int(np.argmax(scores))
@@ -133,21 +133,16 @@ class LocalPlanner:
         return np.where(ev.admissible, score, -np.inf)
 
     # ------------------------------------------------------------------ textbook DWA
-    def _score_classic(self, ev: RolloutEvaluation, goal: FloatArray, obstacles: ObstacleSet) -> FloatArray:
+    def _score_classic(self, ev: RolloutEvaluation, goal: FloatArray) -> FloatArray:
         c, robot = self.classic, self.robot
         u = ev.controls if ev.controls.ndim == 2 else ev.controls[:, 0, :]
         end = ev.poses[:, -1]
         bearing = np.arctan2(goal[1] - end[:, 1], goal[0] - end[:, 0])
         heading = 1.0 - np.abs(wrap_angle(bearing - end[:, 2])) / math.pi
-        # metric clearance, R (sqrt(D + 1) - 1) per obstacle with R its smaller inflated semi-axis
-        if len(obstacles):
-            pts = body_points(ev.poses, robot.circle_offsets)
-            d = pseudo_distance(pts, obstacles, ev.times[None, :, None])
-            metric = obstacles.semi_axes.min(axis=1) * (np.sqrt(np.maximum(d, -1.0) + 1.0) - 1.0)
-            dist = np.clip(metric.min(axis=(1, 2, 3)), 0.0, c.clearance_cap)
-        else:
-            dist = np.full(len(u), c.clearance_cap)
-        dist = np.where(np.isfinite(ev.t_collision), 0.0, dist)
+        # dist(v, ω) of Fox et al.: the arc length to the first obstacle on the trajectory, capped
+        hits = np.isfinite(ev.t_collision)
+        dist = np.full(len(u), c.clearance_cap)
+        dist[hits] = np.minimum(np.abs(u[hits, 0]) * ev.t_collision[hits], c.clearance_cap)
         velocity = u[:, 0] / robot.v_max
 
         def norm(x: FloatArray) -> FloatArray:

@@ -159,7 +159,7 @@ class SafetyFilter:
                     target = u_ref + prm.w_escape * u_esc
 
         self._solver.update(q=-2.0 * target, l=lo, u=hi, Ax=A.T.ravel())
-        res = self._solver.solve()
+        res = self._solver.solve(raise_error=False)
         status = res.info.status_val
         if status not in (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE):
             return self._brake(u_prev, f"QP {res.info.status}", h_min, t0, xi)

@@ -1,0 +1,109 @@
+import math
+import time
+
+import numpy as np
+import pytest
+
+from robotd.planning.controller import Controller
+from robotd.planning.kinematics import body_points, integrate_arc, wheels_to_twist
+from robotd.planning.obstacles import ObstacleSet, min_pseudo_distance
+from robotd.planning.params import ControllerParams
+from robotd.planning.plan_runner import ThreadRunner
+from robotd.planning.types import Goal, Observation
+
+TWO_CIRCLES = ObstacleSet.circles([[4.0, 2.2], [7.0, 3.8]], [0.6, 0.5])
+
+
+def drive(ctl, start, goal, obstacles, seconds=60.0, tau=0.05):
+    """A minimal plant: first-order wheels, exact arcs at 100 Hz, the controller at 10 Hz."""
+    pose, u, t = np.array(start, dtype=float), np.zeros(2), 0.0
+    h_min, statuses = math.inf, []
+    body = obstacles.inflated(ctl.params.robot.circle_radius)
+    while t < seconds:
+        cmd = ctl.step(Observation(t, pose.copy(), u.copy(), obstacles, goal))
+        statuses.append(cmd.status)
+        if cmd.status in ("goal_reached", "unreachable"):
+            break
+        for _ in range(10):
+            u = u + (cmd.wheel_speeds - u) * (0.01 / tau)
+            v, w = wheels_to_twist(u, ctl.params.robot.half_track)
+            pose = integrate_arc(pose, v, w, 0.01)
+            if len(obstacles):
+                h_min = min(h_min, float(min_pseudo_distance(body_points(pose, ctl.params.robot.circle_offsets), body).min()))
+        t += 0.1
+    return pose, statuses, h_min, t
+
+
+@pytest.mark.parametrize("planner", ["dwa-impa", "dwa-mpa", "classic-dwa"])
+def test_reaches_the_goal_without_touching(planner):
+    ctl = Controller(ControllerParams(planner=planner, workspace=(0, 0, 12, 6)))
+    pose, statuses, h_min, t = drive(ctl, [1.0, 3.0, 0.0], Goal(11.0, 3.0), TWO_CIRCLES)
+    assert statuses[-1] == "goal_reached", statuses[-5:]
+    assert np.hypot(pose[0] - 11, pose[1] - 3) <= 0.3 + 0.05
+    assert h_min > 0  # the body circles never touched the true circles
+    assert t < 45
+
+
+def test_idle_without_a_goal_and_brakes_from_motion():
+    ctl = Controller()
+    cmd = ctl.step(Observation(0.0, np.zeros(3), np.zeros(2), ObstacleSet.empty(), None))
+    assert cmd.status == "idle" and cmd.wheel_speeds == pytest.approx([0, 0])
+    ctl.u_prev = np.array([0.4, 0.4])
+    cmd = ctl.step(Observation(0.1, np.zeros(3), np.array([0.4, 0.4]), ObstacleSet.empty(), None))
+    assert 0 < cmd.wheel_speeds[0] < 0.4  # decelerating at the limit, not a jump to zero
+
+
+@pytest.mark.parametrize("field", ["pose", "wheel speeds", "time", "obstacles"])
+def test_non_finite_input_brakes_and_names_it(field):
+    pose, wheels, t, obs = np.zeros(3), np.zeros(2), 0.0, ObstacleSet.empty()
+    if field == "pose":
+        pose = np.array([0.0, np.nan, 0.0])
+    elif field == "wheel speeds":
+        wheels = np.array([np.inf, 0.0])
+    elif field == "time":
+        t = math.nan
+    else:
+        obs = ObstacleSet.circles([[np.nan, 1.0]], 0.5)
+    cmd = Controller().step(Observation(t, pose, wheels, obs, Goal(5.0, 5.0)))
+    assert cmd.status == "braking"
+    assert cmd.diagnostics.reason == f"non-finite input: {field}"
+    assert np.all(np.isfinite(cmd.wheel_speeds))
+
+
+def test_goal_inside_an_obstacle_is_unreachable():
+    ctl = Controller()
+    cmd = ctl.step(Observation(0.0, np.array([1.0, 1.0, 0.0]), np.zeros(2), ObstacleSet.circles([[10, 10]], 1.0), Goal(10.0, 10.2)))
+    assert cmd.status == "unreachable" and "goal inside" in cmd.diagnostics.reason
+    assert cmd.wheel_speeds == pytest.approx([0, 0])
+
+
+def test_final_yaw_is_reached():
+    ctl = Controller(ControllerParams(workspace=(0, 0, 10, 10)))
+    pose, statuses, _, _ = drive(ctl, [2.0, 2.0, 0.0], Goal(5.0, 2.0, yaw=math.pi / 2), ObstacleSet.empty(), seconds=40)
+    assert statuses[-1] == "goal_reached"
+    assert abs((pose[2] - math.pi / 2 + math.pi) % (2 * math.pi) - math.pi) < 0.15
+
+
+def test_thread_runner_keeps_the_step_from_waiting():
+    runner = ThreadRunner()
+    try:
+        ctl = Controller(ControllerParams(workspace=(0, 0, 12, 6)), runner=runner)
+        obs = Observation(0.0, np.array([1.0, 3.0, 0.0]), np.zeros(2), TWO_CIRCLES, Goal(11.0, 3.0))
+        first = ctl.step(obs)
+        assert first.diagnostics.reason == "waiting for a global plan"
+        assert first.wheel_speeds == pytest.approx([0, 0])
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and not len(ctl.global_path):
+            time.sleep(0.05)
+            cmd = ctl.step(obs)
+        assert len(ctl.global_path) > 2 and cmd.status == "navigating" and cmd.diagnostics.replanned
+    finally:
+        runner.close()
+
+
+def test_diagnostics_serialise():
+    ctl = Controller(ControllerParams(workspace=(0, 0, 12, 6)))
+    cmd = ctl.step(Observation(0.0, np.array([1.0, 3.0, 0.0]), np.zeros(2), TWO_CIRCLES, Goal(11.0, 3.0)))
+    d = cmd.diagnostics.to_dict()
+    assert isinstance(d["global_path"], list) and len(d["global_path"]) > 2
+    assert d["replanned"] is True and d["step_ms"] >= 0

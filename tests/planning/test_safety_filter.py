@@ -1,0 +1,123 @@
+import math
+
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+
+from robotd.planning.kinematics import body_points, wheels_to_twist
+from robotd.planning.obstacles import ObstacleSet, pseudo_distance
+from robotd.planning.params import RobotParams, SafetyFilterParams
+from robotd.planning.safety_filter import SafetyFilter, brake, sigmoid_scaling
+
+ROBOT = RobotParams()
+PERIOD = 0.1
+
+
+def make_filter(**kw):
+    return SafetyFilter(SafetyFilterParams(**kw), ROBOT, PERIOD)
+
+
+def test_sigmoid_eq15_as_printed():
+    # ξ = v / (1 + exp(-a (d - d0))) for d <= d0, else 0; v = 0.4, d0 = 3.564, a = 2 (figure 3's setting)
+    assert sigmoid_scaling(3.564, 3.564, 2.0, 0.4) == pytest.approx(0.2)
+    assert sigmoid_scaling(2.564, 3.564, 2.0, 0.4) == pytest.approx(0.4 / (1 + math.exp(2.0)))
+    assert sigmoid_scaling(3.6, 3.564, 2.0, 0.4) == 0.0
+    assert sigmoid_scaling(-1e6, 0.8, 2.0, 0.4) == pytest.approx(0.0)
+
+
+def test_brake_keeps_the_arc_and_respects_the_deceleration():
+    u = brake([0.2, 0.4], 1.5, 0.1)
+    assert u == pytest.approx([0.2 * (1 - 0.15 / 0.4), 0.4 * (1 - 0.15 / 0.4)])
+    assert brake([0.05, -0.1], 1.5, 0.1) == pytest.approx([0.0, 0.0])
+    assert brake([np.nan, 0.1], 1.5, 0.1) == pytest.approx([0.0, 0.0])
+
+
+def test_free_space_passes_the_command_through():
+    res = make_filter().filter([0, 0, 0], [0.3, 0.35], [0.3, 0.3], ObstacleSet.empty())
+    assert res.status == "passed" and res.u == pytest.approx([0.3, 0.35], abs=1e-5)
+
+
+def test_clips_to_wheel_and_acceleration_limits():
+    res = make_filter().filter([0, 0, 0], [2.0, -2.0], [0.0, 0.0], ObstacleSet.empty())
+    a_dt = ROBOT.wheel_accel_max * PERIOD
+    assert res.u == pytest.approx([a_dt, -a_dt], abs=1e-5)
+
+
+def test_slows_down_towards_a_close_obstacle():
+    # obstacle ahead of the front circle, robot driving at it: D must not fall faster than γD
+    obs = ObstacleSet.circles([[0.95, 0.0]], 0.3).inflated(ROBOT.inflation)
+    res = make_filter().filter([0, 0, 0], [0.5, 0.5], [0.25, 0.25], obs)
+    assert res.status == "modified"
+    v, _ = wheels_to_twist(res.u, ROBOT.half_track)
+    # front point at 0.25, obstacle centre 0.95, R = 0.3 + inflation: ∇D·ṗ = -2 (0.7/R²) v >= -γ D
+    r = 0.3 + ROBOT.inflation
+    d = (0.7 / r) ** 2 - 1
+    assert v == pytest.approx(2.0 * d / (2 * 0.7 / r**2), abs=1e-4)
+    # from 0.45 m/s the deceleration limit cannot get there in one period: brake
+    assert make_filter().filter([0, 0, 0], [0.5, 0.5], [0.45, 0.45], obs).status == "braking"
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_non_finite_input_brakes_and_says_why(bad):
+    f = make_filter()
+    assert f.filter([0, bad, 0], [0.3, 0.3], [0.3, 0.3], ObstacleSet.empty()).reason == "non-finite pose"
+    r = f.filter([0, 0, 0], [bad, 0.3], [0.3, 0.3], ObstacleSet.empty())
+    assert r.status == "braking" and "planner command" in r.reason
+    obs = ObstacleSet.circles([[bad, 0.0]], 0.3)
+    r = f.filter([0, 0, 0], [0.3, 0.3], [0.3, 0.3], obs)
+    assert r.status == "braking" and "obstacle" in r.reason
+    assert r.u == pytest.approx(brake([0.3, 0.3], ROBOT.wheel_accel_max, PERIOD))
+
+
+def test_infeasible_qp_brakes():
+    # deep inside an obstacle and closing in fast: no wheel speeds within the acceleration limit satisfy the constraint
+    obs = ObstacleSet.circles([[0.9, 0.0]], 0.3, velocity=[[-3.0, 0.0]]).inflated(ROBOT.inflation)
+    res = make_filter().filter([0, 0, 0], [0.5, 0.5], [0.5, 0.5], obs)
+    assert res.status == "braking" and res.reason.startswith("QP")
+
+
+state = st.tuples(
+    st.floats(-2.0, 2.0),  # obstacle x
+    st.floats(-2.0, 2.0),  # obstacle y
+    st.floats(0.05, 0.8),  # obstacle radius
+    st.floats(-math.pi, math.pi),  # robot yaw
+    st.floats(-0.5, 0.5),  # u_prev left
+    st.floats(-0.5, 0.5),  # u_prev right
+    st.floats(-1.0, 1.0),  # u_ref left
+    st.floats(-1.0, 1.0),  # u_ref right
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(state)
+def test_qp_output_respects_the_wheel_limits(s):
+    ox, oy, r, yaw, pl, pr, rl, rr = s
+    obs = ObstacleSet.circles([[ox, oy]], r).inflated(ROBOT.inflation)
+    res = make_filter().filter([0, 0, yaw], [rl, rr], [pl, pr], obs)
+    assert np.all(np.abs(res.u) <= ROBOT.wheel_speed_max + 1e-6)
+    if res.status != "braking":
+        assert np.all(np.abs(res.u - [pl, pr]) <= ROBOT.wheel_accel_max * PERIOD + 1e-6)
+
+
+@settings(max_examples=300, deadline=None)
+@given(state, st.floats(0.0, 1.0), st.floats(0.0, 1.0))
+def test_one_step_prediction_keeps_positive_pseudo_distance_positive(s, sx, sy):
+    """For every constrained (point, obstacle) pair with D > 0 now, the Euler one-step prediction of
+    the point under the filtered command keeps D > 0 (convexity of D: D(p + ṗΔt) >= (1 - γΔt) D)."""
+    ox, oy, r, yaw, pl, pr, rl, rr = s
+    obs = ObstacleSet.superquadrics([[ox, oy]], [[r + sx, r + sy]], [[1.0 + 3 * sx, 1.0 + 3 * sy]], yaw * 0.5).inflated(
+        ROBOT.inflation
+    )
+    pose = np.array([0.0, 0.0, yaw])
+    pts = body_points(pose, ROBOT.circle_offsets)
+    d_now = pseudo_distance(pts, obs)[:, 0]
+    assume(np.all(d_now > 1e-3))
+    res = make_filter().filter(pose, [rl, rr], [pl, pr], obs)
+    if res.status == "braking":
+        return  # an infeasible QP brakes; that path is tested separately
+    v, w = wheels_to_twist(res.u, ROBOT.half_track)
+    off = np.asarray(ROBOT.circle_offsets)
+    vel = np.stack([v * math.cos(yaw) - off * w * math.sin(yaw), v * math.sin(yaw) + off * w * math.cos(yaw)], axis=1)
+    d_next = pseudo_distance(pts + vel * PERIOD, obs)[:, 0]
+    assert np.all(d_next > 0)
