@@ -140,7 +140,7 @@ class CameraDriver:
                         continue
                     self._opened_once = True
                     self.is_open = True
-                    prev = None
+                    # `prev` survives the reopen: a frozen source sends the old picture again
                     last_new = time.monotonic()
                 try:
                     ok, image = cap.read()
