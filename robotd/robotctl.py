@@ -1,0 +1,406 @@
+"""robotctl: talk to a running robotd over zenoh, or plot a recorded run.
+
+Exit status: 0 done (command accepted), 1 command rejected by the robot, 2 bad usage or
+unreadable file, 3 no answer (no daemon, nobody listening, timeout, or access denied).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from robotd.service.messages import COMMANDS, valid_robot_id
+from robotd.service.zenoh_config import DEFAULT_LISTEN, ZenohConfigError, client_config, read_password
+
+EXIT_OK, EXIT_REJECTED, EXIT_USAGE, EXIT_NO_ANSWER = 0, 1, 2, 3
+
+
+class _Failure(Exception):
+    def __init__(self, code: int, message: str) -> None:
+        super().__init__(message)
+        self.code = code
+
+
+# --------------------------------------------------------------------------- formatting
+def _num(value: Any, fmt: str = ".2f", unit: str = "") -> str:
+    if value is None:
+        return "-"
+    return f"{value:{fmt}}{unit}"
+
+
+def format_state(state: dict[str, Any], now_ns: int | None = None) -> list[str]:
+    """Lines describing a state message."""
+    p, v = state["pose"], state["velocity"]
+    age = ""
+    if now_ns is not None:
+        age = f"  ({max(0.0, (now_ns - state['stamp_ns']) / 1e9):.1f} s ago)"
+    lines = [
+        f"{state['robot_id']}: {state['mode']}{' - ' + state['reason'] if state.get('reason') else ''}{age}",
+        f"  pose  x {p['x']:.2f} m  y {p['y']:.2f} m  yaw {math.degrees(p['yaw']):.1f} deg ({state['frame']})",
+        f"  speed v {v['v']:.2f} m/s  omega {v['omega']:.2f} rad/s"
+        f"  wheels L {state['wheel_speeds']['left']:.2f} R {state['wheel_speeds']['right']:.2f} m/s",
+    ]
+    goal = state.get("goal")
+    if goal is None:
+        lines.append("  goal  none")
+    else:
+        yaw = "" if goal.get("yaw") is None else f" yaw {math.degrees(goal['yaw']):.1f} deg"
+        lines.append(
+            f"  goal  ({goal['x']:.2f}, {goal['y']:.2f}){yaw} +-{goal['tolerance']:.2f} m,"
+            f" {_num(state.get('distance_to_goal'), '.2f', ' m')} away"
+        )
+    lines.append(f"  step  {state['step_ms']:.1f} ms  cycle {state['cycle']}")
+    return lines
+
+
+def format_health(health: dict[str, Any]) -> list[str]:
+    """Lines describing a health message."""
+    loop = health["loop"]
+    lines = [
+        f"health: {health['overall']}  loop {loop['cycles']} cycles, {loop['overruns']} overruns,"
+        f" last {loop['last_cycle_ms']:.1f} ms, max {loop['max_cycle_ms']:.1f} ms"
+    ]
+    width = max((len(c["name"]) for c in health["components"]), default=0)
+    for c in health["components"]:
+        counters = " ".join(f"{k}={v}" for k, v in sorted(c["counters"].items()))
+        fault = f"  fault: {c['fault']}" if c.get("fault") else ""
+        lines.append(f"  {c['name']:<{width}}  {c['state']:<5}  age {_num(c.get('age_s'), '.2f', ' s')}  {counters}{fault}")
+    return lines
+
+
+# --------------------------------------------------------------------------- zenoh
+def _password(args: argparse.Namespace) -> str | None:
+    if args.password_file is not None:
+        try:
+            return read_password(args.password_file)
+        except ZenohConfigError as exc:
+            raise _Failure(EXIT_USAGE, str(exc).replace("zenoh.auth.password_file", "--password-file")) from exc
+    if args.password is not None:
+        return args.password
+    return os.environ.get("ROBOTCTL_PASSWORD") if args.user is not None else None
+
+
+def _open(args: argparse.Namespace) -> Any:
+    from robotd.service.zenoh_link import ZenohLinkError, open_client
+
+    password = _password(args)
+    if args.user is None and password is not None:
+        raise _Failure(EXIT_USAGE, "a password needs --user")
+    if args.user is not None and password is None:
+        raise _Failure(EXIT_USAGE, f"--user {args.user} needs --password, --password-file or $ROBOTCTL_PASSWORD")
+    try:
+        conf = client_config(args.connect, args.user, password)
+    except (ZenohConfigError, ValueError) as exc:
+        raise _Failure(EXIT_USAGE, str(exc)) from exc
+    try:
+        return open_client(conf, args.connect)
+    except ZenohLinkError as exc:
+        raise _Failure(EXIT_NO_ANSWER, str(exc)) from exc
+
+
+def _with_session(args: argparse.Namespace, body: Callable[[Any], int]) -> int:
+    session = _open(args)
+    try:
+        return body(session)
+    finally:
+        session.close()
+
+
+def cmd_status(args: argparse.Namespace, out: TextIO) -> int:
+    from robotd.service.zenoh_link import fetch_latest
+
+    def body(session: Any) -> int:
+        state = fetch_latest(session, args.robot_id, "state", timeout=args.timeout)
+        if state is None:
+            raise _Failure(
+                EXIT_NO_ANSWER,
+                f"no state from robot/{args.robot_id} within {args.timeout:g} s"
+                f" via {', '.join(args.connect)}: is robotd running with that robot id?",
+            )
+        health = fetch_latest(session, args.robot_id, "health", timeout=args.timeout)
+        lines = format_state(state, time.time_ns())
+        lines += format_health(health) if health is not None else ["health: no message yet"]
+        print("\n".join(lines), file=out)
+        return EXIT_OK
+
+    return _with_session(args, body)
+
+
+def cmd_watch(args: argparse.Namespace, out: TextIO) -> int:
+    """Live view of state and health; Ctrl-C (or --duration) ends it."""
+    import json
+
+    latest: dict[str, dict[str, Any]] = {}
+    lock = threading.Lock()
+
+    def on_sample(sample: Any) -> None:
+        topic = str(sample.key_expr).rsplit("/", 1)[-1]
+        try:
+            body = json.loads(sample.payload.to_bytes())
+        except ValueError:
+            return
+        with lock:
+            latest[topic] = body
+
+    tty = out.isatty()
+
+    def body(session: Any) -> int:
+        subs = [session.declare_subscriber(f"robot/{args.robot_id}/{t}", on_sample) for t in ("state", "health")]
+        deadline = None if args.duration is None else time.monotonic() + args.duration
+        ever = False
+        try:
+            while deadline is None or time.monotonic() < deadline:
+                with lock:
+                    state, health = latest.get("state"), latest.get("health")
+                now = time.time_ns()
+                if state is None:
+                    lines = [f"waiting for robot/{args.robot_id}/state via {', '.join(args.connect)} ..."]
+                else:
+                    ever = True
+                    lines = format_state(state, now)
+                    if (now - state["stamp_ns"]) / 1e9 > args.stale_after:
+                        lines[0] += "  STALE"
+                    lines += format_health(health) if health is not None else ["health: no message yet"]
+                frame = "\n".join(lines)
+                if tty:
+                    out.write("\x1b[H\x1b[2J" + frame + "\n")
+                else:
+                    out.write(frame + "\n\n")
+                out.flush()
+                time.sleep(args.refresh)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            for s in subs:
+                s.undeclare()
+        if not ever:
+            print(f"no state from robot/{args.robot_id} received", file=sys.stderr)
+            return EXIT_NO_ANSWER
+        return EXIT_OK
+
+    return _with_session(args, body)
+
+
+def _command(args: argparse.Namespace, out: TextIO, name: str, payload: dict[str, Any]) -> int:
+    from robotd.service.zenoh_link import send_command
+
+    def body(session: Any) -> int:
+        reply = send_command(session, args.robot_id, name, payload, timeout=args.timeout)
+        if reply is None:
+            raise _Failure(
+                EXIT_NO_ANSWER,
+                f"no reply from robot/{args.robot_id}/cmd/{name} within {args.timeout:g} s: is robotd running"
+                " with that robot id and zenoh.commands_enabled, and is your user one of its operators?",
+            )
+        text = f"{name}: {reply.status} ({reply.reason})"
+        if reply.goal is not None:
+            g = reply.goal
+            text += f" - goal ({g.x:.2f}, {g.y:.2f}) +-{g.tolerance:.2f} m"
+        print(text, file=out if reply.status == "accepted" else sys.stderr)
+        return EXIT_OK if reply.status == "accepted" else EXIT_REJECTED
+
+    return _with_session(args, body)
+
+
+def cmd_goal(args: argparse.Namespace, out: TextIO) -> int:
+    payload: dict[str, Any] = {"x": args.x, "y": args.y}
+    if args.yaw is not None:
+        payload["yaw"] = args.yaw
+    if args.tolerance is not None:
+        payload["tolerance"] = args.tolerance
+    if not all(math.isfinite(v) for v in payload.values()):
+        raise _Failure(EXIT_USAGE, "goal values must be finite numbers")
+    return _command(args, out, "goal", payload)
+
+
+def _simple(name: str) -> Callable[[argparse.Namespace, TextIO], int]:
+    def run(args: argparse.Namespace, out: TextIO) -> int:
+        return _command(args, out, name, {"reason": args.reason} if args.reason else {})
+
+    return run
+
+
+# --------------------------------------------------------------------------- plot
+def obstacle_outline(o: dict[str, Any], points: int = 120) -> np.ndarray:
+    """(points, 2) outline of a superquadric obstacle message (eq 11) [m]."""
+    t = np.linspace(0.0, 2.0 * np.pi, points)
+    c, s = np.cos(t), np.sin(t)
+    local = np.stack(
+        [o["h1"] * np.sign(c) * np.abs(c) ** (1.0 / o["m"]), o["h2"] * np.sign(s) * np.abs(s) ** (1.0 / o["n"])],
+        axis=1,
+    )
+    cy, sy = math.cos(o["yaw"]), math.sin(o["yaw"])
+    return local @ np.array([[cy, sy], [-sy, cy]]) + np.array([o["x"], o["y"]])
+
+
+def cmd_plot(args: argparse.Namespace, out: TextIO) -> int:
+    """Draw a recorded run: obstacles, global path, driven trajectory, start and goal."""
+    from robotd.service.recorder import iter_recording
+
+    states: list[dict[str, Any]] = []
+    last_obstacles: dict[str, Any] | None = None
+    first_obstacles: dict[str, Any] | None = None
+    plans: list[list[list[float]]] = []
+    try:
+        for rec in iter_recording(args.file, topics=["state", "obstacles", "plan"]):
+            if args.robot_id_filter and rec.message.get("robot_id") != args.robot_id_filter:
+                continue
+            if rec.topic == "state":
+                states.append(rec.message)
+            elif rec.topic == "obstacles":
+                first_obstacles = first_obstacles or rec.message
+                last_obstacles = rec.message
+            elif rec.message.get("global_path") and (not plans or plans[-1] != rec.message["global_path"]):
+                plans.append(rec.message["global_path"])
+    except FileNotFoundError as exc:
+        raise _Failure(EXIT_USAGE, f"{args.file}: no such file") from exc
+    except Exception as exc:  # mcap raises its own errors for truncated or foreign files
+        raise _Failure(EXIT_USAGE, f"{args.file}: not a readable MCAP recording ({type(exc).__name__}: {exc})") from exc
+    if not states:
+        raise _Failure(EXIT_NO_ANSWER, f"{args.file}: no state messages to plot")
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle, Polygon
+
+    xy = np.array([[s["pose"]["x"], s["pose"]["y"]] for s in states])
+    driven = float(np.sum(np.hypot(*np.diff(xy, axis=0).T))) if len(xy) > 1 else 0.0
+    duration = (states[-1]["stamp_ns"] - states[0]["stamp_ns"]) / 1e9
+    fig, ax = plt.subplots(figsize=(8, 8), dpi=args.dpi)
+    if first_obstacles is not None and first_obstacles is not last_obstacles:
+        for o in first_obstacles["obstacles"]:
+            ax.add_patch(Polygon(obstacle_outline(o), closed=True, fc="none", ec="0.6", ls=":", lw=0.8))
+    n_obstacles = 0
+    if last_obstacles is not None:
+        n_obstacles = len(last_obstacles["obstacles"])
+        for i, o in enumerate(last_obstacles["obstacles"]):
+            ax.add_patch(
+                Polygon(obstacle_outline(o), closed=True, fc="0.75", ec="0.3", label="obstacles" if i == 0 else None)
+            )
+    for i, path in enumerate(plans[:-1]):
+        p = np.asarray(path)
+        ax.plot(p[:, 0], p[:, 1], color="tab:orange", lw=0.8, alpha=0.35, label="earlier global paths" if i == 0 else None)
+    if plans:
+        p = np.asarray(plans[-1])
+        ax.plot(p[:, 0], p[:, 1], "--o", color="tab:orange", ms=3, lw=1.5, label="global path")
+    ax.plot(xy[:, 0], xy[:, 1], color="tab:blue", lw=2, label="driven trajectory")
+    ax.plot(*xy[0], "s", color="tab:green", ms=8, label="start")
+    goals = [s["goal"] for s in states if s.get("goal")]
+    if goals:
+        g = goals[-1]
+        ax.plot(g["x"], g["y"], "*", color="tab:red", ms=14, label="goal")
+        ax.add_patch(Circle((g["x"], g["y"]), g["tolerance"], fc="none", ec="tab:red", ls="--"))
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(
+        f"{Path(args.file).name}: {states[0]['robot_id']}, {duration:.1f} s, {driven:.2f} m driven,"
+        f" final mode {states[-1]['mode']}",
+        fontsize=9,
+    )
+    fig.tight_layout()
+    try:
+        fig.savefig(args.output)
+    except OSError as exc:
+        raise _Failure(EXIT_USAGE, f"cannot write {args.output}: {exc.strerror}") from exc
+    finally:
+        plt.close(fig)
+    print(
+        f"wrote {args.output}: {len(states)} states over {duration:.1f} s, {driven:.2f} m driven,"
+        f" {n_obstacles} obstacles, {len(plans)} global path(s)",
+        file=out,
+    )
+    return EXIT_OK
+
+
+# --------------------------------------------------------------------------- CLI
+def _robot_id(value: str) -> str:
+    if not valid_robot_id(value):
+        raise argparse.ArgumentTypeError(f"{value!r} is not a robot id (letters, digits, _ and -)")
+    return value
+
+
+def _positive(value: str) -> float:
+    v = float(value)
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"{value!r} is not a positive number")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="robotctl", description=__doc__.splitlines()[0])
+    conn = argparse.ArgumentParser(add_help=False)
+    conn.add_argument(
+        "--connect",
+        action="append",
+        metavar="ENDPOINT",
+        help=f"zenoh endpoint of the robot or a router (repeatable; default {DEFAULT_LISTEN})",
+    )
+    conn.add_argument("--robot-id", type=_robot_id, default=os.environ.get("ROBOTCTL_ROBOT_ID", "robot1"))
+    conn.add_argument("--user", default=os.environ.get("ROBOTCTL_USER"), help="zenoh user name")
+    pw = conn.add_mutually_exclusive_group()
+    pw.add_argument("--password", help="zenoh password (visible to other users: prefer the alternatives)")
+    pw.add_argument("--password-file", type=Path, help="file whose first line is the password")
+    conn.add_argument("--timeout", type=_positive, default=2.0, help="seconds to wait for an answer (default 2)")
+
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    p = sub.add_parser("status", parents=[conn], help="print the robot's state and health once")
+    p.set_defaults(func=cmd_status)
+    p = sub.add_parser("watch", parents=[conn], help="live view of state and health (Ctrl-C exits)")
+    p.add_argument("--refresh", type=_positive, default=0.2, help="seconds between redraws")
+    p.add_argument("--duration", type=_positive, default=None, help="stop after this many seconds")
+    p.add_argument("--stale-after", type=_positive, default=1.0, help="mark state older than this STALE [s]")
+    p.set_defaults(func=cmd_watch)
+    p = sub.add_parser("goal", parents=[conn], help="drive to X Y [m] in the odom frame")
+    p.add_argument("x", type=float)
+    p.add_argument("y", type=float)
+    p.add_argument("--yaw", type=float, help="final heading [rad]")
+    p.add_argument("--tolerance", type=float, help="arrival radius [m]")
+    p.set_defaults(func=cmd_goal)
+    for name, text in (
+        ("stop", "brake to a stop and drop the goal"),
+        ("resume", "release a latched e-stop"),
+        ("estop", "emergency stop (latched until resume)"),
+    ):
+        assert name in COMMANDS
+        p = sub.add_parser(name, parents=[conn], help=text)
+        p.add_argument("--reason", default="", help="free text for the robot's log")
+        p.set_defaults(func=_simple(name))
+    p = sub.add_parser("plot", help="draw a recorded run (MCAP) to a PNG")
+    p.add_argument("file", type=Path, help="MCAP file written by robotd --record")
+    p.add_argument("-o", "--output", type=Path, required=True, help="PNG to write")
+    p.add_argument("--robot-id", dest="robot_id_filter", type=_robot_id, default=None, help="only this robot")
+    p.add_argument("--dpi", type=int, default=100)
+    p.set_defaults(func=cmd_plot)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None, out: TextIO | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    out = sys.stdout if out is None else out
+    if hasattr(args, "connect") and not args.connect:
+        args.connect = os.environ.get("ROBOTCTL_CONNECT", DEFAULT_LISTEN).split(",")
+    try:
+        return int(args.func(args, out))
+    except _Failure as exc:
+        print(f"robotctl: {exc}", file=sys.stderr)
+        return exc.code
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
