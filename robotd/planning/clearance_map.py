@@ -51,12 +51,15 @@ def build_clearance_map(
     values = np.full((ny, nx), cap)
     xs = lo[0] + resolution * np.arange(nx)
     ys = lo[1] + resolution * np.arange(ny)
-    # Outside the box centre +- reach every D exceeds cap: |x/h|^(2m) >= (reach/h)^2 >= cap + 1.
-    reach = obstacles.bounding_radius * np.sqrt(cap + 1.0) + resolution
+    # D > cap wherever |x'| > h1 (cap+1)^(1/2m) or |y'| > h2 (cap+1)^(1/2n): evaluate each obstacle only
+    # inside the world-aligned box around that local rectangle.
+    ext = obstacles.semi_axes * (cap + 1.0) ** (1.0 / (2.0 * obstacles.exponents))
+    c, s = np.abs(np.cos(obstacles.yaw)), np.abs(np.sin(obstacles.yaw))
+    half = np.stack([c * ext[:, 0] + s * ext[:, 1], s * ext[:, 0] + c * ext[:, 1]], axis=1) + resolution
     for k in range(len(obstacles)):
-        c = obstacles.center[k]
-        i0, i1 = np.searchsorted(xs, [c[0] - reach[k], c[0] + reach[k]])
-        j0, j1 = np.searchsorted(ys, [c[1] - reach[k], c[1] + reach[k]])
+        ctr = obstacles.center[k]
+        i0, i1 = np.searchsorted(xs, [ctr[0] - half[k, 0], ctr[0] + half[k, 0]])
+        j0, j1 = np.searchsorted(ys, [ctr[1] - half[k, 1], ctr[1] + half[k, 1]])
         if i0 >= i1 or j0 >= j1:
             continue
         gx, gy = np.meshgrid(xs[i0:i1], ys[j0:j1])

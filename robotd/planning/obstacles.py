@@ -16,6 +16,7 @@ Everything is in one frame (map or odom, REP-105) in metres; angles in radians.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -122,9 +123,8 @@ class ObstacleSet:
             return self
         grown = self.semi_axes + margin
         circle = (self.exponents[:, 0] == 1) & (self.exponents[:, 1] == 1) & (self.semi_axes[:, 0] == self.semi_axes[:, 1])
-        if not np.all(circle):
-            k = np.flatnonzero(~circle)
-            grown[k] *= _superquadric_offset_scale(self.semi_axes[k], self.exponents[k], margin)[:, None]
+        for k in np.flatnonzero(~circle):
+            grown[k] *= _offset_scale(*self.semi_axes[k], *self.exponents[k], margin)
         return ObstacleSet(self.center, grown, self.exponents, self.yaw, self.velocity)
 
     def at(self, t: float) -> "ObstacleSet":
@@ -145,6 +145,12 @@ class ObstacleSet:
             and np.all(np.isfinite(self.yaw))
             and np.all(np.isfinite(self.velocity))
         )
+
+
+@lru_cache(maxsize=4096)
+def _offset_scale(h1: float, h2: float, m: float, n: float, margin: float) -> float:
+    """λ of one superquadric (cached: static obstacles are inflated every control step)."""
+    return float(_superquadric_offset_scale(np.array([[h1, h2]]), np.array([[m, n]]), margin)[0])
 
 
 def _superquadric_offset_scale(h: FloatArray, e: FloatArray, margin: float, samples: int = 256) -> FloatArray:
