@@ -53,6 +53,9 @@ class RenderParams(BaseModel):
     noise_sigma: float = Field(2.0, ge=0, description="per-frame sensor noise [grey levels]")
     supersample: int = Field(3, ge=1, le=8, description="faces are filled at this many sub-pixels per pixel edge")
     near: float = Field(0.02, gt=0, description="near clipping plane [m]")
+    outline_tolerance: float = Field(
+        0.003, ge=0, description="outlines are simplified (Douglas-Peucker) to within this [m]; 0 = as given"
+    )
 
 
 @dataclass(frozen=True)
@@ -91,6 +94,14 @@ def _ccw(outline: FloatArray) -> FloatArray:
     x, y = outline[:, 0], outline[:, 1]
     area2 = float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
     return outline[::-1] if area2 < 0 else outline
+
+
+def _simplify(outline: FloatArray, tolerance: float) -> FloatArray:
+    """Closed outline with vertices dropped while it stays within `tolerance` [m] of the original."""
+    origin = outline.mean(axis=0)
+    local = (outline - origin).astype(np.float32).reshape(-1, 1, 2)
+    kept = cv2.approxPolyDP(local, tolerance, True).reshape(-1, 2).astype(np.float64) + origin
+    return _ccw(kept) if len(kept) >= 3 else outline
 
 
 def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
@@ -238,6 +249,8 @@ class CameraRenderer:
                 bad += 1
                 continue
             q = _ccw(q)
+            if self.params.outline_tolerance > 0 and len(q) > 8:
+                q = _simplify(q, self.params.outline_tolerance)
             if len(q) < 3:
                 bad += 1
                 continue
@@ -332,7 +345,6 @@ class CameraRenderer:
         coverage = np.zeros((m.height * s, m.width * s), np.uint8)
         self.stats.faces_drawn = 0
         self.stats.order_cycles = 0
-        v_lo, v_hi, u_lo, u_hi = math.inf, -math.inf, math.inf, -math.inf
         if len(idx) == 0:
             return canvas, coverage, (0, 0), (0, 0)
         A, B, H, C, owner = A[idx], B[idx], H[idx], C[idx], owner[idx]
@@ -384,35 +396,48 @@ class CameraRenderer:
              np.column_stack([B, H]), np.column_stack([A, H])], axis=1
         )  # (F,4,3) world
         quads_o = (quads - t_wo) @ R_wo
+        # project every face that needs no clipping at once
+        clip = (quads_o[:, :, 2] < p.near).any(axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = np.where(clip[:, None], 1.0, quads_o[:, :, 2])
+            uv_all = np.stack([m.fx * quads_o[:, :, 0] / z + m.cx, m.fy * quads_o[:, :, 1] / z + m.cy], axis=-1)
+        colours = [tuple(float(v) for v in c) for c in C * shade[:, None]]
+        drawn_boxes: list[FloatArray] = []
         for node in order:
-            if node < F:
-                poly_o = quads_o[node]
-                colour = C[node] * shade[node]
+            if node < F and not clip[node]:
+                uv = uv_all[node]
+                colour = colours[node]
             else:
-                o = cap_owners[node - F]
-                outline = _ccw(np.asarray(view.outlines[o], dtype=np.float64))
-                poly_w = np.column_stack([outline, np.full(len(outline), float(view.heights[o]))])
-                poly_o = (poly_w - t_wo) @ R_wo
-                base = p.obstacle_bgr
-                if view.colours is not None and o < len(view.colours):
-                    base = view.colours[o]
-                colour = np.minimum(np.asarray(base, np.float64) * 1.15, 255.0)
-            if (poly_o[:, 2] < p.near).any():
-                poly_o = _clip_polygon_near(poly_o, p.near)
-                if len(poly_o) < 3:
-                    continue
-            uv, _ = m.project_optical(poly_o, near=0.0)
-            (u_min, v_min), (u_max, v_max) = uv.min(axis=0), uv.max(axis=0)
-            if u_max < -0.5 or v_max < -0.5 or u_min > m.width - 0.5 or v_min > m.height - 0.5:
+                if node < F:
+                    poly_o = quads_o[node]
+                    colour = colours[node]
+                else:
+                    o = cap_owners[node - F]
+                    outline = _ccw(np.asarray(view.outlines[o], dtype=np.float64))
+                    poly_w = np.column_stack([outline, np.full(len(outline), float(view.heights[o]))])
+                    poly_o = (poly_w - t_wo) @ R_wo
+                    base = p.obstacle_bgr
+                    if view.colours is not None and o < len(view.colours):
+                        base = view.colours[o]
+                    colour = tuple(float(v) for v in np.minimum(np.asarray(base, np.float64) * 1.15, 255.0))
+                if (poly_o[:, 2] < p.near).any():
+                    poly_o = _clip_polygon_near(poly_o, p.near)
+                    if len(poly_o) < 3:
+                        continue
+                uv, _ = m.project_optical(poly_o, near=0.0)
+            lo_uv, hi_uv = uv.min(axis=0), uv.max(axis=0)
+            if hi_uv[0] < -0.5 or hi_uv[1] < -0.5 or lo_uv[0] > m.width - 0.5 or lo_uv[1] > m.height - 0.5:
                 continue
-            v_lo, v_hi = min(v_lo, v_min), max(v_hi, v_max)
-            u_lo, u_hi = min(u_lo, u_min), max(u_hi, u_max)
+            drawn_boxes.append(np.concatenate([lo_uv, hi_uv]))
             hr = (s * (uv + 0.5) - 0.5) * 16.0  # supersampled pixel coordinates, 4 fractional bits
-            hr = np.clip(hr, -2.0e7, 2.0e7)
-            pts = np.round(hr).astype(np.int32)
-            cv2.fillPoly(canvas, [pts], tuple(float(v) for v in colour), lineType=cv2.LINE_8, shift=4)
+            pts = np.round(np.clip(hr, -2.0e7, 2.0e7)).astype(np.int32)
+            cv2.fillPoly(canvas, [pts], colour, lineType=cv2.LINE_8, shift=4)
             cv2.fillPoly(coverage, [pts], 255, lineType=cv2.LINE_8, shift=4)
-            self.stats.faces_drawn += 1
+        self.stats.faces_drawn = len(drawn_boxes)
+        if drawn_boxes:
+            boxes = np.array(drawn_boxes)
+            u_lo, v_lo = boxes[:, 0].min(), boxes[:, 1].min()
+            u_hi, v_hi = boxes[:, 2].max(), boxes[:, 3].max()
         if self.stats.faces_drawn == 0:
             return canvas, coverage, (0, 0), (0, 0)
         rows = (max(0, int(math.floor(v_lo))), min(m.height, int(math.ceil(v_hi)) + 1))

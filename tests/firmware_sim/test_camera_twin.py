@@ -222,3 +222,29 @@ def test_view_of_a_world_like_scene():
     assert view.bounds == (0.0, 0.0, 8.0, 6.0)
     assert view.heights == [0.5] and len(view.outlines) == 1
     np.testing.assert_allclose(view.pose, [1.0, 1.0, 0.0])
+
+
+def test_real_world_obstacle_appears_where_the_model_says():
+    from dataclasses import replace
+
+    from firmware_sim.world import World, load_scenario
+
+    world = World(load_scenario("env1"))
+    view = view_of(world)
+    assert view.bounds == (0.0, 0.0, world.width, world.height)
+    assert len(view.outlines) == world.obstacle_count
+    outline = view.outlines[0]
+    centre = outline[:-1].mean(axis=0)
+    radius = float(np.max(np.linalg.norm(outline - centre, axis=1)))
+    # stand 3 m in front of obstacle 0's surface, facing it, wherever the scenario put the robot
+    heading = 0.3
+    cam = CameraModel(CameraModelParams())
+    eye = centre - (radius + 3.0 + cam.t_base[0]) * np.array([np.cos(heading), np.sin(heading)])
+    ren = CameraRenderer(cam, RenderParams(noise_sigma=0.0))
+    img = ren.render(replace(view, pose=np.array([eye[0], eye[1], heading])), noise=False)
+    h = 0.5 * world.obstacle_height(0)
+    near_face = centre - radius * np.array([np.cos(heading), np.sin(heading)])
+    uv, inside = cam.project(np.array([[*near_face, h]]), np.array([eye[0], eye[1], heading]))
+    assert inside[0]
+    obstacle = np.asarray(ren.params.obstacle_bgr, float)
+    assert float(np.abs(colour_at(img, uv[0]) - obstacle).max()) < 60
