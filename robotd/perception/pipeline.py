@@ -6,13 +6,17 @@ One `PerceptionPipeline.update()` per control cycle (pure computation, no I/O):
    (`robotd.perception.ultrasonic`). An arc that a camera point already accounts for (a camera
    point at that range inside that cone) is dropped: the camera locates the same obstacle far
    better than an arc as wide as the beam.
-2. The remaining arc points and the camera's floor points are clustered and fitted with circles
+2. The camera's floor points are clustered and fitted with circles
    (`robotd.perception.clustering.fit_circles`: minimum enclosing circles, non-convex clusters
-   split), without any margin.
+   split, the arc fit from the camera's viewpoint), without any margin. The remaining arcs are
+   cut into sub-arcs covered by circles of at most `ultrasonic_max_circle_radius`, in closed form
+   (`arc_circles`), so that the cover hugs the arc instead of bulging into the cone the echo
+   showed to be empty (the enclosing circle of a whole 30-degree arc at 2 m reaches half a metre
+   towards the sensor), and without the cost of clustering points whose shape is known.
 3. The circles go to the `ObstacleTracker` with what the sensors could see this cycle: the floor
-   polygon the camera saw free, and the inside of every ultrasonic cone short of its echo. A
-   circle that contains no camera point (fitted to arcs only) updates its track's position but
-   not its velocity: an arc slides along a wall with the robot, not with the obstacle.
+   polygon the camera saw free, and the inside of every ultrasonic cone short of its echo.
+   Circles fitted to arcs update their track's position but not its velocity: an arc slides
+   along a wall with the robot, not with the obstacle.
 4. The tracker's confirmed tracks come out as `ObstacleSet` circles with the safety margin added
    (by the tracker) and velocities where they are significant.
 
@@ -40,7 +44,7 @@ from robotd.planning.params import RobotParams
 
 from .clustering import fit_circles as default_fit_circles
 from .tracker import ObstacleTracker, TrackerParams
-from .ultrasonic import UltrasonicArray, arcs_explained, beam_free, beam_points
+from .ultrasonic import UltrasonicArray, arc_circles, arcs_explained, beam_free, beam_points
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -70,7 +74,12 @@ class PerceptionParams(BaseModel):
         0.15, ge=0, description="an arc with a camera point within this of it is dropped [m]"
     )
     cluster_distance: float = Field(0.3, gt=0, description="points closer than this are one cluster [m]")
-    max_circle_radius: float = Field(0.8, gt=0, description="larger clusters are split into several circles [m]")
+    max_circle_radius: float = Field(
+        0.8, gt=0, description="larger camera clusters are split into several circles [m]"
+    )
+    ultrasonic_max_circle_radius: float = Field(
+        0.2, gt=0, description="circles covering ultrasonic arcs are at most this big [m]"
+    )
     safety_margin: float | None = Field(
         None, ge=0, description="added to every fitted radius [m]; None: RobotParams.safety_margin"
     )
@@ -162,10 +171,15 @@ class PerceptionPipeline:
         if cam is not None and cam.shape[0] and us_points.shape[0]:
             dropped = arcs_explained(self.array, ranges, pose_arr, cam, p.camera_explains_tolerance)
             us_points = us_points[~dropped[us_sensor]]
-        points = us_points if cam is None else np.concatenate([us_points, cam])
-
-        centres, radii = self._fit(points, camera_viewpoint if cam is not None else None)
-        observe_velocity = self._contains_any(centres, radii, cam)
+        us_centres, us_radii, us_circle_sensor = arc_circles(self.array, ranges, pose_arr, p.ultrasonic_max_circle_radius)
+        keep = ~dropped[us_circle_sensor]
+        us_centres, us_radii = us_centres[keep], us_radii[keep]
+        cam_centres, cam_radii = (
+            (np.zeros((0, 2)), np.zeros(0)) if cam is None else self._fit(cam, p.max_circle_radius, camera_viewpoint)
+        )
+        centres = np.concatenate([cam_centres, us_centres])
+        radii = np.concatenate([cam_radii, us_radii])
+        observe_velocity = np.arange(radii.shape[0]) < cam_radii.shape[0]
         visible = self._visibility(ranges, pose_arr, camera_visible if cam is not None else None)
         obstacles = self.tracker.update(t, centres, radii, visible, observe_velocity)
         self._record(t, ranges, us_points, dropped, cam, centres, radii, observe_velocity, obstacles, start, notes)
@@ -214,13 +228,12 @@ class PerceptionPipeline:
             arr = arr[good]
         return arr
 
-    def _fit(self, points: FloatArray, viewpoint: ArrayLike | None) -> tuple[FloatArray, FloatArray]:
+    def _fit(
+        self, points: FloatArray, max_radius: float, viewpoint: ArrayLike | None
+    ) -> tuple[FloatArray, FloatArray]:
         if points.shape[0] == 0:
             return np.zeros((0, 2)), np.zeros(0)
-        kw: dict[str, object] = {
-            "cluster_distance": self.params.cluster_distance,
-            "max_circle_radius": self.params.max_circle_radius,
-        }
+        kw: dict[str, object] = {"cluster_distance": self.params.cluster_distance, "max_circle_radius": max_radius}
         if viewpoint is not None:
             vp = np.asarray(viewpoint, dtype=float).reshape(-1)
             if vp.size == 2 and np.isfinite(vp).all():
@@ -229,14 +242,6 @@ class PerceptionPipeline:
                 self.stats["bad_camera_viewpoint"] += 1
         centres, radii = self.fit_circles(points, **kw)
         return np.asarray(centres, dtype=float).reshape(-1, 2), np.asarray(radii, dtype=float).reshape(-1)
-
-    @staticmethod
-    def _contains_any(centres: FloatArray, radii: FloatArray, points: FloatArray | None) -> BoolArray:
-        """(K,) True for circles that contain at least one of the points."""
-        if points is None or points.shape[0] == 0 or centres.shape[0] == 0:
-            return np.zeros(centres.shape[0], dtype=bool)
-        d2 = ((points[None, :, :] - centres[:, None, :]) ** 2).sum(axis=-1)
-        return (d2 <= (radii[:, None] + 1e-6) ** 2).any(axis=1)
 
     def _visibility(
         self, ranges: FloatArray, pose: FloatArray, camera_visible: ArrayLike | None

@@ -157,3 +157,32 @@ def arcs_explained(
     near = (np.abs(rho - r[idx]) <= tolerance) & (np.abs(bearing) <= widened)
     out[idx] = near.any(axis=0)
     return out
+
+
+def arc_circles(
+    array: UltrasonicArray, ranges: ArrayLike, pose: ArrayLike, max_radius: float
+) -> tuple[FloatArray, FloatArray, IntArray]:
+    """Circles covering every echo's arc, each at most max_radius [m]: the arc at range r over
+    the cone (half-angle h) is cut into n = ceil(h / asin(max_radius / r)) equal sub-arcs, and each
+    gets its minimum enclosing circle, the one on its chord as diameter (centre r cos(h/n) out
+    along the sub-arc's middle bearing, radius r sin(h/n)). Closed form, so no clustering is needed.
+    Returns centres (K, 2) [m] in the world frame, radii (K,) [m], and the sensor of each (K,)."""
+    if not max_radius > 0:
+        raise ValueError(f"max_radius must be > 0, got {max_radius}")
+    r = np.asarray(ranges, dtype=float)
+    hit = np.flatnonzero(array.echoes(r))
+    if hit.size == 0:
+        return np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=np.intp)
+    rr = r[hit]
+    half = array.half_angles[hit]
+    step = np.arcsin(np.minimum(1.0, max_radius / np.maximum(rr, 1e-9)))
+    n = np.maximum(1, np.ceil(half / step - 1e-9)).astype(np.intp)
+    sensor = np.repeat(hit, n)
+    which = np.repeat(np.arange(hit.size), n)
+    j = np.arange(sensor.size) - np.repeat(np.cumsum(n) - n, n)  # sub-arc index within its arc
+    sub = (half / n)[which]  # half-angle of each sub-arc
+    poses = array.sensor_poses(pose)[hit][which]
+    mid = poses[:, 2] - half[which] + (2 * j + 1) * sub
+    dist = rr[which] * np.cos(sub)
+    centres = np.column_stack([poses[:, 0] + dist * np.cos(mid), poses[:, 1] + dist * np.sin(mid)])
+    return centres, rr[which] * np.sin(sub), sensor

@@ -10,6 +10,7 @@ import pytest
 from hal.ultrasonic import MountPose, UltrasonicSensorConfig, paper_layout
 from robotd.perception.ultrasonic import (
     UltrasonicArray,
+    arc_circles,
     arcs_explained,
     beam_free,
     beam_points,
@@ -106,3 +107,40 @@ def test_an_arc_is_explained_by_a_point_at_its_range_in_its_cone() -> None:
     far_side = (0.9 + 2.0 * math.cos(off), 2.375 + 2.0 * math.sin(off))
     assert arcs_explained(arr, [2.0], POSE, [far_side], 0.15).tolist() == [False]  # outside the cone
     assert arcs_explained(arr, [math.inf], POSE, [(0.9, 4.4)], 0.15).tolist() == [False]  # no echo
+
+
+def test_arc_circles_for_a_known_pose_and_mount() -> None:
+    # r = 2, h = 15 deg, at most 0.2 m: asin(0.1) = 5.74 deg per half sub-arc -> 3 sub-arcs of
+    # 10 deg, each covered by the circle on its chord: radius 2 sin 5 deg, centre 2 cos 5 deg out
+    centres, radii, sensor = arc_circles(array(), [2.0], POSE, 0.2)
+    assert radii == pytest.approx([2 * math.sin(math.radians(5))] * 3)
+    d = 2 * math.cos(math.radians(5))
+    bearings = [math.radians(b) for b in (80.0, 90.0, 100.0)]  # world bearings: axis at 90 deg
+    expected = [(SENSOR_XY[0] + d * math.cos(b), SENSOR_XY[1] + d * math.sin(b)) for b in bearings]
+    assert centres == pytest.approx(np.array(expected), abs=1e-12)
+    assert sensor.tolist() == [0, 0, 0]
+
+
+@pytest.mark.parametrize("r", [0.25, 1.0, 2.5, 4.0])
+def test_arc_circles_cover_the_arc_and_hug_it(r: float) -> None:
+    arr = UltrasonicArray.from_configs(paper_layout())
+    pose = np.array([1.0, -2.0, 2.0])
+    ranges = np.full(4, r)
+    centres, radii, sensor = arc_circles(arr, ranges, pose, 0.2)
+    assert np.all(radii <= 0.2 + 1e-12)
+    dense, dense_sensor = beam_points(arr, ranges, pose, points_per_beam=301)
+    for s in range(4):
+        pts = dense[dense_sensor == s]
+        c, rad = centres[sensor == s], radii[sensor == s]
+        d = np.hypot(pts[:, None, 0] - c[None, :, 0], pts[:, None, 1] - c[None, :, 1])
+        assert (d <= rad[None, :] + 1e-9).any(axis=1).all()  # every arc point covered
+        origin = arr.sensor_poses(pose)[s, :2]
+        nearest = np.hypot(*(c - origin).T) - rad
+        assert nearest.min() >= r - 2 * 0.2 - 1e-9  # the cover never reaches far into the free cone
+
+
+def test_no_arc_circles_without_echoes() -> None:
+    centres, radii, sensor = arc_circles(array(), [math.inf], POSE, 0.2)
+    assert centres.shape == (0, 2) and radii.shape == (0,) and sensor.shape == (0,)
+    with pytest.raises(ValueError):
+        arc_circles(array(), [1.0], POSE, 0.0)
