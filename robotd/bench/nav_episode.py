@@ -1,0 +1,205 @@
+"""One closed-loop navigation run: the World's physics, a perception mode, and the Controller.
+
+The loop (simulated time, no wall clock involved):
+
+    every control period (ControllerParams.control_period, 0.1 s):
+        perception(world) -> pose, wheel speeds, obstacles       (mode "ideal": true pose, encoder
+                                                                 speeds, World.ideal_obstacles())
+        command = controller.step(Observation(...))             (the project's only control path)
+        world.step(control_period, command.wheel_speeds)         (physics substeps, obstacles move)
+
+The run ends at the first of: reached (true distance to the goal <= its tolerance), collision
+(first footprint contact), unreachable (the controller says so), timeout (scenario time_limit).
+Perception modes are pluggable: register_perception(name, factory) where factory(world, seed)
+returns a callable world -> Perceived.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+from firmware_sim.world import Scenario, World
+from firmware_sim.world.reference_path import ReferencePath
+from robotd.planning.controller import Controller
+from robotd.planning.kinematics import wheels_to_twist
+from robotd.planning.obstacles import FloatArray, ObstacleSet
+from robotd.planning.params import ControllerParams
+from robotd.planning.types import Goal, Observation
+
+from . import nav_metrics as m
+
+PLANNERS = ("classic-dwa", "dwa-mpa", "dwa-impa")
+STATUSES = ("reached", "collision", "timeout", "unreachable")
+
+
+@dataclass(frozen=True)
+class Perceived:
+    """What the controller is told: pose (3,) [m, m, rad], wheel speeds (2,) [m/s], obstacles (true size)."""
+
+    pose: FloatArray
+    wheel_speeds: FloatArray
+    obstacles: ObstacleSet
+
+
+Perception = Callable[[World], Perceived]
+PerceptionFactory = Callable[[World, int], Perception]
+
+
+def _ideal(world: World, seed: int) -> Perception:
+    def observe(w: World) -> Perceived:
+        return Perceived(w.robot_pose, w.encoder_speeds(), w.ideal_obstacles())
+
+    return observe
+
+
+PERCEPTION_MODES: dict[str, PerceptionFactory] = {"ideal": _ideal}
+
+
+def register_perception(name: str, factory: PerceptionFactory) -> None:
+    """Add a perception mode (e.g. "sensors": simulated ultrasonic + camera + tracker + odometry)."""
+    PERCEPTION_MODES[name] = factory
+
+
+def controller_params(
+    planner: str, seed: int, scenario: Scenario, overrides: dict[str, Any] | None = None
+) -> ControllerParams:
+    """The controller's configuration for a run: defaults, the planner, the seed and the field's size.
+
+    overrides: nested dict merged into the defaults (e.g. {"global_planner": {"mpa": {"iterations": 30}}}).
+    """
+    base = ControllerParams().model_dump()
+    base.update(planner=planner, seed=seed, workspace=(0.0, 0.0, scenario.world.width, scenario.world.height))
+    _merge(base, overrides or {})
+    return ControllerParams.model_validate(base)
+
+
+def _merge(into: dict[str, Any], extra: dict[str, Any]) -> None:
+    for k, v in extra.items():
+        if isinstance(v, dict) and isinstance(into.get(k), dict):
+            _merge(into[k], v)
+        else:
+            into[k] = v
+
+
+def run_episode(
+    scenario: Scenario,
+    planner: str,
+    seed: int,
+    perception: str = "ideal",
+    reference: ReferencePath | None = None,
+    overrides: dict[str, Any] | None = None,
+    record_trajectory: bool = True,
+) -> dict[str, Any]:
+    """Run one scenario with one planner and seed; returns the run's JSON-ready record.
+
+    reference: the scenario's reference path (for reference_length_m and reference_deviation_m).
+    overrides: controller parameter overrides (see controller_params).
+    """
+    if perception not in PERCEPTION_MODES:
+        raise ValueError(f"unknown perception mode {perception!r} (known: {', '.join(sorted(PERCEPTION_MODES))})")
+    wall0 = time.perf_counter()
+    world = World(scenario, seed=seed)
+    params = controller_params(planner, seed, scenario, overrides)
+    ctl = Controller(params)
+    observe = PERCEPTION_MODES[perception](world, seed)
+    g = scenario.goal
+    goal = Goal(g.x, g.y, yaw=g.yaw, tolerance=g.tolerance)
+    period = params.control_period
+    half_track = params.robot.half_track
+
+    rows: list[list[float]] = []
+    step_ms: list[float] = []
+    replan_ms: list[float] = []
+    path_err: list[float] = []
+    ref_err: list[float] = []
+    statuses: Counter[str] = Counter()
+    first_history: list[float] | None = None
+    status = "timeout"
+    time_to_goal: float | None = None
+    steps = 0
+
+    def record_row() -> None:
+        v, w = wheels_to_twist(world.wheel_speeds, half_track)
+        p = world.robot_pose
+        rows.append([world.time, float(p[0]), float(p[1]), float(p[2]), float(v), float(w)])
+
+    record_row()
+    while True:
+        if world.goal_distance() <= g.tolerance:
+            status, time_to_goal = "reached", world.time
+            break
+        if world.time >= scenario.time_limit - 1e-9:
+            break
+        seen = observe(world)
+        cmd = ctl.step(Observation(world.time, seen.pose, seen.wheel_speeds, seen.obstacles, goal))
+        steps += 1
+        d = cmd.diagnostics
+        statuses[cmd.status] += 1
+        step_ms.append(d.step_ms)
+        if d.replanned:
+            replan_ms.append(d.replan_ms)
+            if first_history is None and "mpa_history" in d.extra:
+                first_history = [float(x) for x in d.extra["mpa_history"]]
+        pos = world.robot_pose[:2]
+        if len(ctl.global_path):
+            path_err.append(m.point_to_polyline(pos, ctl.global_path))
+        if reference is not None:
+            ref_err.append(m.point_to_polyline(pos, reference.path))
+        if cmd.status == "unreachable":
+            status = "unreachable"
+            break
+        world.step(period, cmd.wheel_speeds)
+        record_row()
+        if world.collided:
+            status = "collision"
+            break
+
+    traj = np.array(rows)
+    length = world.distance_travelled
+    ref_len = None if reference is None else reference.length
+    return {
+        "scenario": scenario.name,
+        "planner": planner,
+        "perception": perception,
+        "seed": seed,
+        "expect": scenario.expect,
+        "status": status,
+        "collision": world.collided,
+        "collision_time_s": world.collision_time,
+        "min_clearance_m": world.min_clearance,
+        "time_to_goal_s": time_to_goal,
+        "sim_time_s": world.time,
+        "final_goal_distance_m": world.goal_distance(),
+        "path_length_m": length,
+        "reference_length_m": ref_len,
+        "path_ratio": (length / ref_len) if (ref_len and status == "reached") else None,
+        "smoothness_rad_per_m": m.smoothness(traj[:, 3], length),
+        "turn_in_place_rad": m.turn_in_place(traj[:, 3], traj[:, 4]),
+        "control_error_m": m.rms(path_err),
+        "control_error_max_m": max(path_err) if path_err else None,
+        "reference_deviation_m": m.rms(ref_err),
+        "step_ms_p50": m.percentile(step_ms, 50),
+        "step_ms_p99": m.percentile(step_ms, 99),
+        "step_ms_max": m.percentile(step_ms, 100),
+        "replan_ms_p50": m.percentile(replan_ms, 50),
+        "replans": len(replan_ms),
+        "control_steps": steps,
+        "controller_statuses": dict(statuses),
+        "first_plan_history": first_history,
+        "global_path": np.round(ctl.global_path[::5], 3).tolist(),
+        "rejected_world_steps": world.rejected_steps,
+        "wall_s": time.perf_counter() - wall0,
+        "step_ms": [round(x, 3) for x in step_ms],
+        "trajectory": np.round(traj, 4).tolist() if record_trajectory else [],
+    }
+
+
+def finite_or_none(x: float | None) -> float | None:
+    """JSON has no inf/nan: map them to None."""
+    return None if x is None or not math.isfinite(x) else x
