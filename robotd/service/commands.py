@@ -27,10 +27,10 @@ class Workspace(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
-    x_min: float
-    x_max: float
-    y_min: float
-    y_max: float
+    x_min: float = Field(description="lowest goal x [m] (odom frame)")
+    x_max: float = Field(description="highest goal x [m]")
+    y_min: float = Field(description="lowest goal y [m]")
+    y_max: float = Field(description="highest goal y [m]")
     margin: float = Field(0.0, ge=0, description="goals must be at least this far inside the border [m]")
 
     @model_validator(mode="after")
@@ -56,7 +56,7 @@ class GoalPolicy(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
-    workspace: Workspace
+    workspace: Workspace = Field(description="the rectangle goals must lie in")
     default_tolerance: float = Field(0.3, gt=0, description="arrival radius when a goal gives none [m]")
     min_tolerance: float = Field(0.05, gt=0, description="smallest arrival radius accepted [m]")
     max_tolerance: float = Field(5.0, gt=0, description="largest arrival radius accepted [m]")
