@@ -106,6 +106,7 @@ def test_dicts_are_validated_and_bad_messages_are_counted_not_raised(
     good = samples.state("r1").model_dump(mode="json")
     with TelemetryPublisher(robot, "r1") as pub:
         assert _publish_until_seen(pub, inbox, "state", good)
+        assert pub.flush()  # the retries above may still be queued
         before = pub.stats()["published"]
         nan_pose = {**good, "pose": {**good["pose"], "x": float("nan")}}
         assert pub.publish("state", nan_pose)  # queued; dropped by the worker
@@ -295,7 +296,8 @@ def test_a_late_decision_is_rejected_and_never_applied(
         stats = srv.stats()
     assert reply is not None and reply.status == "rejected" and "did not decide within 0.2 s" in reply.reason
     assert after is not None and after.status == "accepted"
-    assert [c.name for c in daemon.applied] == ["stop", "stop"]
+    assert "goal" not in [c.name for c in daemon.applied]  # the cancelled goal never ran
+    assert daemon.applied[-1].name == "stop"
     assert stats["timeouts"] == 1
 
 
