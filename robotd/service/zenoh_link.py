@@ -58,6 +58,11 @@ class ZenohLinkError(RuntimeError):
     """The zenoh session could not be opened (bad endpoint, refused login, no router)."""
 
 
+def _zenoh_reason(exc: Exception) -> str:
+    """zenoh's error text without the Rust source location it appends."""
+    return str(exc).split(" at /", 1)[0].strip()
+
+
 def open_session(cfg: ZenohConfig) -> zenoh.Session:
     """Open the robot's session from its ``[zenoh]`` configuration."""
     conf = session_config(cfg)
@@ -65,7 +70,7 @@ def open_session(cfg: ZenohConfig) -> zenoh.Session:
         return zenoh.open(conf)
     except Exception as exc:  # zenoh.ZError and friends
         where = cfg.listen if cfg.mode == "peer" else cfg.routers
-        raise ZenohLinkError(f"cannot open the zenoh {cfg.mode} session on {where}: {exc}") from exc
+        raise ZenohLinkError(f"cannot open the zenoh {cfg.mode} session on {where}: {_zenoh_reason(exc)}") from exc
 
 
 def open_client(conf: zenoh.Config, connect: Iterable[str]) -> zenoh.Session:
@@ -75,7 +80,7 @@ def open_client(conf: zenoh.Config, connect: Iterable[str]) -> zenoh.Session:
     except Exception as exc:
         raise ZenohLinkError(
             f"no zenoh peer or router accepted the connection on {', '.join(connect)}"
-            f" (is robotd running and listening there? are user and password right?) [{exc}]"
+            f" (is robotd running and listening there? are user and password right?) [{_zenoh_reason(exc)}]"
         ) from exc
 
 
