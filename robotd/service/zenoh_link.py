@@ -170,7 +170,10 @@ class TelemetryPublisher:
         return self._counters.snapshot()
 
     def flush(self, timeout: float = 2.0) -> bool:
-        """Wait until everything queued so far has been handled; False on timeout."""
+        """Wait until everything queued so far has been handled; False on timeout.
+
+        Blocks the caller: for shutdown and tests, not for the control loop.
+        """
         marker = _Flush()
         try:
             self._queue.put(marker, timeout=timeout)
@@ -190,9 +193,14 @@ class TelemetryPublisher:
         self._worker.join(timeout)
         for q in self._queryables:
             q.undeclare()
+        self._queryables.clear()
+        if self._worker.is_alive():
+            # Stuck in a sink: leave the publishers to the session's close rather than undeclare
+            # them under the worker's feet.
+            log.warning("telemetry worker did not finish within %.1f s; abandoning it", timeout)
+            return
         for p in self._publishers.values():
             p.undeclare()
-        self._queryables.clear()
 
     def __enter__(self) -> "TelemetryPublisher":
         return self
