@@ -15,8 +15,9 @@ One `PerceptionPipeline.update()` per control cycle (pure computation, no I/O):
    towards the sensor), and without the cost of clustering points whose shape is known.
 3. The circles go to the `ObstacleTracker` with what the sensors could see this cycle: the floor
    polygon the camera saw free, and the inside of every ultrasonic cone short of its echo.
-   Circles fitted to arcs update their track's position but not its velocity: an arc slides
-   along a wall with the robot, not with the obstacle.
+   Circles fitted to arcs, and the pieces of a camera cluster that had to be split (a wall, an
+   L), update their track's position but not its velocity: an arc slides along a wall with the
+   robot, and where a piece of a split cluster falls depends on the split, not on any motion.
 4. The tracker's confirmed tracks come out as `ObstacleSet` circles with the safety margin added
    (by the tracker) and velocities where they are significant.
 
@@ -42,6 +43,7 @@ from hal.ultrasonic.config import UltrasonicSensorConfig
 from robotd.planning.obstacles import ObstacleSet
 from robotd.planning.params import RobotParams
 
+from .clustering import cluster_labels
 from .clustering import fit_circles as default_fit_circles
 from .tracker import ObstacleTracker, TrackerParams
 from .ultrasonic import UltrasonicArray, arc_circles, arcs_explained, beam_free, beam_points
@@ -179,7 +181,9 @@ class PerceptionPipeline:
         )
         centres = np.concatenate([cam_centres, us_centres])
         radii = np.concatenate([cam_radii, us_radii])
-        observe_velocity = np.arange(radii.shape[0]) < cam_radii.shape[0]
+        observe_velocity = np.zeros(radii.shape[0], dtype=bool)
+        if cam is not None:
+            observe_velocity[: cam_radii.shape[0]] = self._whole_clusters(cam, cam_centres)
         visible = self._visibility(ranges, pose_arr, camera_visible if cam is not None else None)
         obstacles = self.tracker.update(t, centres, radii, visible, observe_velocity)
         self._record(t, ranges, us_points, dropped, cam, centres, radii, observe_velocity, obstacles, start, notes)
@@ -242,6 +246,17 @@ class PerceptionPipeline:
                 self.stats["bad_camera_viewpoint"] += 1
         centres, radii = self.fit_circles(points, **kw)
         return np.asarray(centres, dtype=float).reshape(-1, 2), np.asarray(radii, dtype=float).reshape(-1)
+
+    def _whole_clusters(self, points: FloatArray, centres: FloatArray) -> BoolArray:
+        """(K,) True for circles that are a whole cluster of the points, False for the pieces of a
+        cluster that fit_circles split (a wall, an L): where a piece's centre falls along the
+        structure depends on the split, not on any motion, so it gives no velocity."""
+        if centres.shape[0] == 0 or points.shape[0] == 0:
+            return np.zeros(centres.shape[0], dtype=bool)
+        labels = cluster_labels(points, self.params.cluster_distance)
+        d2 = ((points[None, :, :] - centres[:, None, :]) ** 2).sum(axis=-1)
+        owner = labels[np.argmin(d2, axis=1)]
+        return np.bincount(owner, minlength=int(labels.max()) + 1)[owner] == 1
 
     def _visibility(
         self, ranges: FloatArray, pose: FloatArray, camera_visible: ArrayLike | None

@@ -196,3 +196,22 @@ def test_update_with_a_camera_detection() -> None:
     pp.update_with_detection(0.3, [0.0, 0.0, 0.0], NONE, CameraDetection(reason="frame of shape None"))
     assert pp.stats["camera_rejected"] == 1
     assert len(pp.tracker.obstacles()) == 1  # a rejected frame forgets nothing
+
+
+def test_pieces_of_a_split_wall_get_no_velocity() -> None:
+    # the camera sees a 3 m stretch of a long wall at x = 4 whose visible window slides along it
+    # (the robot turning), next to a compact obstacle moving across at 0.4 m/s
+    pp = pipeline()
+    view = (0.25, 0.0)
+    for k in range(40):
+        t = k * DT
+        wall = np.column_stack([np.full(61, 4.0), np.linspace(-1.5, 1.5, 61) + 0.3 * t])
+        mover = near_side((2.5, -1.5 + 0.4 * t), 0.25, view)
+        out = pp.update(t, [0.0, 0.0, 0.0], NONE, np.vstack([wall, mover]),
+                        camera_visible=fan(view, 0.0), camera_viewpoint=view)
+    on_wall = np.abs(out.center[:, 0] - 4.0) < 0.3
+    assert on_wall.sum() >= 2  # split into pieces
+    assert np.all(out.velocity[on_wall] == 0.0)
+    moving = ~on_wall
+    assert moving.sum() == 1
+    assert out.velocity[moving][0] == pytest.approx([0.0, 0.4], abs=0.1)
