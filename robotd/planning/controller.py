@@ -101,11 +101,9 @@ class Controller:
         diag.dwa_candidates, diag.dwa_admissible, diag.best_score = local.candidates, local.admissible, local.score
         diag.local_trajectory = local.trajectory
         diag.extra["refined"] = local.refined
-        if not np.isfinite(local.score):
-            u_ref = brake(self.u_prev, p.robot.wheel_accel_max, p.control_period)
-            diag.reason = "no admissible command in the dynamic window"
-        else:
-            u_ref = twist_to_wheels(local.v, local.omega, p.robot.half_track)
+        u_ref = twist_to_wheels(local.v, local.omega, p.robot.half_track)
+        if local.evasive:
+            diag.reason = "no admissible command in the dynamic window: evading"
         return self._finish(self._filtered(pose, u_ref, obs.obstacles, diag), t0, "navigating", diag)
 
     # ------------------------------------------------------------------ goal handling

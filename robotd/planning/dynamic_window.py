@@ -3,9 +3,11 @@
 V = Vs ∩ Vd ∩ Va:
 - Vs (eq 8): v in [v_min, v_max], ω in [-ω_max, ω_max], and both wheels within their speed limit;
 - Vd (eq 9): what the accelerations reach in one window Δt from the current (v_c, ω_c);
-- Va (eq 10): v <= sqrt(2 dist(v, ω) v̇_b) and |ω| <= sqrt(2 θdist(v, ω) ω̇_b), with dist the arc
-  length (θdist the turn) until the first collision of the rollout, less what one more window of
-  the command travels before braking starts.
+- Va (eq 10): v <= sqrt(2 dist(v, ω) v̇_b) and |ω| <= sqrt(2 θdist(v, ω) ω̇_b): the robot can still
+  stop before the first obstacle on the arc. Checked exactly, and for moving obstacles too, by
+  rolling out the braking manoeuvre itself (hold the command one window, then brake at v̇_b and ω̇_b)
+  for every candidate whose held rollout collides; the stopped robot must stay clear for the rest
+  of the horizon, so stopping in the path of a moving obstacle is not admissible.
 
 Collision of a rollout is judged by the minimum pseudo distance H (eq 13) of the body's covering
 circles to the obstacles inflated by the circle radius and the safety margin; moving obstacles are
@@ -124,29 +126,42 @@ def evaluate_rollouts(
     times = dwa.rollout_dt * np.arange(1, steps + 1)
     offsets = np.asarray(robot.circle_offsets)
     if len(obstacles) == 0:
-        c = u3.shape[0]
-        h = np.full((c, steps), np.inf)
+        h = np.full((u3.shape[0], steps), np.inf)
         h0 = np.inf
     else:
-        pts = body_points(poses, offsets)  # (C, T, B, 2)
-        h = pseudo_distance(pts, obstacles, times[None, :, None]).min(axis=(-1, -2))
+        h = _body_h(poses, offsets, obstacles, times)
         h0 = float(min_pseudo_distance(body_points(pose, offsets), obstacles).min())
     floor = min(0.0, h0) - 1e-9
-    hit = h < floor
-    first = np.where(hit.any(axis=1), hit.argmax(axis=1), steps)
+    first = _first_hit(h, floor)
     t_col = np.where(first < steps, times[np.minimum(first, steps - 1)], np.inf)
-    v0 = np.abs(u3[:, 0, 0])
-    w0 = np.abs(u3[:, 0, 1])
-    # Va (eq 10) with one window of latency before braking begins
-    colliding = np.isfinite(t_col)
-    t_free = np.where(colliding, t_col - dwa.window_time, 0.0)
-    stoppable = (
-        (t_free > 0)
-        & (v0 <= np.sqrt(2.0 * v0 * np.maximum(t_free, 0.0) * robot.decel_max) + 1e-12)
-        & (w0 <= np.sqrt(2.0 * w0 * np.maximum(t_free, 0.0) * robot.alpha_max) + 1e-12)
-    )
-    admissible = ~colliding | stoppable
+    # Va (eq 10), generalised to moving obstacles: a candidate whose held rollout collides is still
+    # admissible if holding it for one window and then braking at the limits stays clear.
+    admissible = first == steps
+    hits = np.flatnonzero(~admissible)
+    if len(hits):
+        brake_poses = rollout(pose, braking_profile(u3[hits, 0, :], robot, dwa, steps), dwa.rollout_dt, steps, hold=1)
+        admissible[hits] = _first_hit(_body_h(brake_poses, offsets, obstacles, times), floor) == steps
     # clearance: min H over the steps before the first collision
     masked = np.where(np.arange(steps)[None, :] < first[:, None], h, np.inf)
     clearance = np.where(first > 0, masked.min(axis=1), h[:, 0])
     return RolloutEvaluation(u, poses, times, h, h0, t_col, admissible, clearance)
+
+
+def braking_profile(u0: FloatArray, robot: RobotParams, dwa: DWAParams, steps: int) -> FloatArray:
+    """(C, steps, 2): each (v, ω) held for one window, then braked to zero at the limits."""
+    t_mid = dwa.rollout_dt * (np.arange(steps) + 0.5)
+    late = np.maximum(t_mid - dwa.window_time, 0.0)
+    v = np.sign(u0[:, :1]) * np.maximum(np.abs(u0[:, :1]) - robot.decel_max * late, 0.0)
+    w = np.sign(u0[:, 1:]) * np.maximum(np.abs(u0[:, 1:]) - robot.alpha_max * late, 0.0)
+    return np.stack([v, w], axis=-1)
+
+
+def _body_h(poses: FloatArray, offsets: FloatArray, obstacles: ObstacleSet, times: FloatArray) -> FloatArray:
+    """(C, T) minimum pseudo distance of the body circles at each rollout pose and time."""
+    return pseudo_distance(body_points(poses, offsets), obstacles, times[None, :, None]).min(axis=(-1, -2))
+
+
+def _first_hit(h: FloatArray, floor: float) -> np.ndarray:
+    """Index of the first step below floor per row; the row length where there is none."""
+    hit = h < floor
+    return np.where(hit.any(axis=1), hit.argmax(axis=1), h.shape[1])

@@ -47,6 +47,7 @@ class LocalPlan:
     candidates: int
     admissible: int
     refined: bool
+    evasive: bool = False  # no admissible candidate: the one that collides last was chosen
 
 
 class LocalPlanner:
@@ -93,11 +94,16 @@ class LocalPlanner:
             scores = self._score_classic(ev, target.goal)
         else:
             scores = self._score_paper(ev, target, prev, window)
+        if not ev.admissible.any():
+            # nothing can stop in time (a moving obstacle closing in): put the collision off longest
+            best = int(np.argmax(np.where(np.isfinite(ev.t_collision), ev.t_collision, np.inf)))
+            v, w = float(candidates[best, 0]), float(candidates[best, 1])
+            return LocalPlan(v, w, -math.inf, ev.poses[best], len(candidates), 0, False, evasive=True)
         best = int(np.argmax(scores))
         v, w, score = float(candidates[best, 0]), float(candidates[best, 1]), float(scores[best])
         traj = ev.poses[best]
         refined = False
-        if self.planner != "classic-dwa" and self.local.refine and np.isfinite(score):
+        if self.planner != "classic-dwa" and self.local.refine:
             v, w, score, traj, refined = self._refine(pose, window, local_obs, target, prev, candidates, scores, rng, (v, w, score, traj))
         return LocalPlan(v, w, score, traj, len(candidates), int(ev.admissible.sum()), refined)
 

@@ -42,18 +42,28 @@ def test_every_sample_respects_the_window(v_c, w_c, dt):
     assert np.all(within_wheel_limits(c[:, 0], c[:, 1], ROBOT))
 
 
-def test_va_rejects_what_cannot_stop_before_a_wall():
-    # a wall 1.0 m ahead of the front circle's inflated edge; driving straight at 0.5 m/s
-    wall = ObstacleSet.superquadrics([[2.0, 0.0]], [[0.2, 3.0]], [[5.0, 5.0]]).inflated(ROBOT.inflation)
-    dwa = DWAParams(horizon=5.0, rollout_dt=0.1)
-    ev = evaluate_rollouts([0.0, 0.0, 0.0], np.array([[0.5, 0.0], [0.05, 0.0], [0.0, 1.0]]), wall, ROBOT, dwa)
-    # straight at 0.5 m/s hits the inflated wall after ~ (2 - 0.2*λ - 0.3 - 0.25 - 0.3)/0.5 s
-    assert np.isfinite(ev.t_collision[0])
-    assert ev.t_collision[2] == np.inf  # turning in place does not reach the wall
-    # Va: v <= sqrt(2 dist b) with dist = v (t_c - Δt)
-    t_free = ev.t_collision[0] - dwa.window_time
-    assert ev.admissible[0] == (0.5 <= np.sqrt(2 * 0.5 * t_free * ROBOT.decel_max))
-    assert ev.admissible[2]
+@pytest.mark.parametrize("gap, admissible", [(0.12, False), (0.30, True)])
+def test_va_needs_room_to_stop(gap, admissible):
+    """At 0.5 m/s: one window at speed (0.05 m) then v²/(2 v̇_b) = 0.125 m of braking."""
+    r = 0.3
+    inflated = r + ROBOT.inflation
+    front = ROBOT.circle_offsets[-1]
+    x = front + gap + inflated
+    obs = ObstacleSet.circles([[x, 0.0]], r).inflated(ROBOT.inflation)
+    dwa = DWAParams(horizon=4.0, rollout_dt=0.02)
+    ev = evaluate_rollouts([0.0, 0.0, 0.0], np.array([[0.5, 0.0], [0.0, 1.0]]), obs, ROBOT, dwa)
+    assert np.isfinite(ev.t_collision[0])  # holding 0.5 m/s hits it
+    assert ev.admissible[0] == admissible
+    assert ev.admissible[1]  # turning in place stays clear
+
+
+def test_stopping_in_the_path_of_a_moving_obstacle_is_not_admissible():
+    # an obstacle 2.5 m to the left coming at 0.5 m/s: braking in place gets hit, holding 0.5 m/s
+    # forward clears its lane in time
+    obs = ObstacleSet.circles([[0.0, 2.5]], 0.3, velocity=[[0.0, -0.5]]).inflated(ROBOT.inflation)
+    ev = evaluate_rollouts([0.0, 0.0, 0.0], np.array([[0.0, 0.0], [0.5, 0.0]]), obs, ROBOT, DWAParams(horizon=6.0))
+    assert not ev.admissible[0]
+    assert ev.admissible[1] and ev.t_collision[1] == np.inf
 
 
 def test_collision_time_and_clearance():
