@@ -104,6 +104,46 @@ def _simplify(outline: FloatArray, tolerance: float) -> FloatArray:
     return _ccw(kept) if len(kept) >= 3 else outline
 
 
+def _shrink_convex(poly: FloatArray, delta: float) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """Move every edge of convex polygons (B,n,2) inward by `delta`; ((B,n,2), (B,) still valid).
+
+    cv2.fillPoly fills every pixel its (rounded) outline touches, which makes a polygon half a
+    pixel larger on every side; drawing it shrunk by half a pixel gives the pixels whose centres
+    lie inside, i.e. an unbiased coverage once supersampled. Slivers thinner than 2 delta vanish
+    (valid False); edges of zero length are tolerated.
+    """
+    e = np.roll(poly, -1, axis=-2) - poly  # edge i: vertex i -> i+1
+    x, y = poly[..., 0], poly[..., 1]
+    area2 = (x * np.roll(y, -1, axis=-1) - np.roll(x, -1, axis=-1) * y).sum(axis=-1)
+    sign = np.sign(area2)[..., None, None]
+    length = np.linalg.norm(e, axis=-1, keepdims=True)
+    n = sign * np.stack([-e[..., 1], e[..., 0]], axis=-1) / np.maximum(length, 1e-12)  # inward normals
+    c = (n * poly).sum(axis=-1) + delta  # offset lines n . q = c
+    n_prev, c_prev = np.roll(n, 1, axis=-2), np.roll(c, 1, axis=-1)
+    det = n_prev[..., 0] * n[..., 1] - n_prev[..., 1] * n[..., 0]
+    ok_det = np.abs(det) > 1e-9
+    det_safe = np.where(ok_det, det, 1.0)
+    qx = (c_prev * n[..., 1] - c * n_prev[..., 1]) / det_safe
+    qy = (n_prev[..., 0] * c - n[..., 0] * c_prev) / det_safe
+    # parallel neighbours (or a zero-length edge): move the vertex along the edge's own normal
+    fallback = poly + delta * np.where(length > 1e-12, n, np.roll(n, 1, axis=-2))
+    out = np.where(ok_det[..., None], np.stack([qx, qy], axis=-1), fallback)
+    ox, oy = out[..., 0], out[..., 1]
+    area2_new = (ox * np.roll(oy, -1, axis=-1) - np.roll(ox, -1, axis=-1) * oy).sum(axis=-1)
+    valid = (np.sign(area2_new) == np.sign(area2)) & (np.abs(area2) > 0) & np.isfinite(out).all(axis=(-1, -2))
+    # a vertex must not travel further than the polygon is wide: catches inverted slivers
+    moved = np.linalg.norm(out - poly, axis=-1).max(axis=-1)
+    valid &= moved < 50.0 * delta
+    return out, valid
+
+
+def _is_convex(poly: FloatArray) -> bool:
+    e = np.roll(poly, -1, axis=0) - poly
+    turn = e[:, 0] * np.roll(e[:, 1], -1) - e[:, 1] * np.roll(e[:, 0], -1)
+    turn = turn[np.abs(turn) > 1e-12]
+    return bool(len(turn) and ((turn > 0).all() or (turn < 0).all()))
+
+
 def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
     return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
 
@@ -401,11 +441,16 @@ class CameraRenderer:
         with np.errstate(divide="ignore", invalid="ignore"):
             z = np.where(clip[:, None], 1.0, quads_o[:, :, 2])
             uv_all = np.stack([m.fx * quads_o[:, :, 0] / z + m.cx, m.fy * quads_o[:, :, 1] / z + m.cy], axis=-1)
+        hr_all = (s * (uv_all + 0.5) - 0.5) * 16.0  # supersampled pixel coordinates, 4 fractional bits
+        hr_all, hr_ok = _shrink_convex(hr_all, 0.5 * 16.0)
         colours = [tuple(float(v) for v in c) for c in C * shade[:, None]]
         drawn_boxes: list[FloatArray] = []
         for node in order:
             if node < F and not clip[node]:
+                if not hr_ok[node]:
+                    continue
                 uv = uv_all[node]
+                hr = hr_all[node]
                 colour = colours[node]
             else:
                 if node < F:
@@ -425,11 +470,16 @@ class CameraRenderer:
                     if len(poly_o) < 3:
                         continue
                 uv, _ = m.project_optical(poly_o, near=0.0)
+                hr = (s * (uv + 0.5) - 0.5) * 16.0
+                if _is_convex(hr):
+                    shrunk, ok = _shrink_convex(hr[None], 0.5 * 16.0)
+                    if not ok[0]:
+                        continue
+                    hr = shrunk[0]
             lo_uv, hi_uv = uv.min(axis=0), uv.max(axis=0)
             if hi_uv[0] < -0.5 or hi_uv[1] < -0.5 or lo_uv[0] > m.width - 0.5 or lo_uv[1] > m.height - 0.5:
                 continue
             drawn_boxes.append(np.concatenate([lo_uv, hi_uv]))
-            hr = (s * (uv + 0.5) - 0.5) * 16.0  # supersampled pixel coordinates, 4 fractional bits
             pts = np.round(np.clip(hr, -2.0e7, 2.0e7)).astype(np.int32)
             cv2.fillPoly(canvas, [pts], colour, lineType=cv2.LINE_8, shift=4)
             cv2.fillPoly(coverage, [pts], 255, lineType=cv2.LINE_8, shift=4)

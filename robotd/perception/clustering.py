@@ -7,12 +7,18 @@ enclosing circle (`cv2.minEnclosingCircle`); a cluster whose circle is larger th
 axis, each part re-clustered and fitted again, until every circle is small enough.
 
 A sensor sees only the near side of an obstacle. The enclosing circle of a visible arc sits on
-the arc's chord, in front of the obstacle's centre. When the caller gives the sensor's position
-(`viewpoint`), a cluster that is an arc bulging towards it, long and clean enough to pin a circle
-down, gets a least-squares circle instead, whose centre lies behind the arc where the obstacle's
-centre is. Either way the returned circle covers every input point of its cluster. Radii are
-true size: the safety margin is not added here (the tracker adds it). Units: metres, any fixed
-2-D frame (the world frame in the daemon).
+the arc's chord, in front of the obstacle's centre. When the caller gives the position the points
+were seen from (`viewpoint`; for points that trace visible surfaces, such as the camera's floor
+contacts), a cluster that bulges towards it is fitted as a round obstacle instead:
+
+1. the wedge model: the circle tangent to the two bearings that bound the cluster, its distance
+   fitted to the measured ranges (one parameter: robust to range noise on shallow far arcs);
+2. else a free least-squares circle, where the arc is long and clean enough to pin one down;
+3. else the minimum enclosing circle.
+
+Either way the returned circle covers every input point of its cluster (its radius grows to the
+farthest point if need be). Radii are true size: the safety margin is not added here (the
+tracker adds it). Units: metres, any fixed 2-D frame (the world frame in the daemon).
 """
 
 from __future__ import annotations
@@ -32,11 +38,16 @@ FloatArray = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class ArcFitParams:
-    """When a least-squares circle replaces the enclosing circle (only with a viewpoint).
+    """When a fitted circle replaces the enclosing circle (only with a viewpoint).
 
-    min_points: points in the cluster; min_span_deg: the arc's angular extent seen from the fitted
-    centre; max_rms: RMS distance of the points from the fitted circle [m] (also at most
+    Free circle: min_points in the cluster; min_span_deg: the arc's angular extent seen from the
+    fitted centre; max_rms: RMS distance of the points from the circle [m] (also at most
     max_rms_ratio times its radius); max_iterations: Gauss-Newton steps after the algebraic fit.
+    Wedge model (tried first when `wedge`): wedge_min_points; wedge_max_rms_ratio: RMS range
+    residual at most this times the radius (+ max_rms / 2); wedge_pad: the wedge is widened by
+    this many bearing spacings per side (the camera's contacts stop about a column short of the
+    silhouette); wedge_min_bulge: the flanks must lie at least this share of the modelled rise
+    farther than the middle, less twice the noise of that difference.
     """
 
     min_points: int = 8
@@ -44,6 +55,11 @@ class ArcFitParams:
     max_rms: float = 0.03
     max_rms_ratio: float = 0.15
     max_iterations: int = 5
+    wedge: bool = True
+    wedge_min_points: int = 4
+    wedge_max_rms_ratio: float = 0.25
+    wedge_pad: float = 1.0
+    wedge_min_bulge: float = 0.5
 
 
 DEFAULT_ARC_FIT = ArcFitParams()
@@ -132,6 +148,59 @@ def _arc_circle(points: FloatArray, viewpoint: FloatArray, max_radius: float, ar
     return c, max(r, float(np.max(np.hypot(*rel.T))))
 
 
+def _wedge_circle(points: FloatArray, viewpoint: FloatArray, max_radius: float, arc: ArcFitParams) -> tuple[FloatArray, float] | None:
+    """The circle inscribed in the cluster's viewing wedge that best explains its ranges.
+
+    Seen from the viewpoint, the cluster spans a wedge of bearings; a round obstacle is a circle
+    tangent to both sides of it: centre on the bisector at distance D, radius D sin(half-angle).
+    Along a bearing b from the bisector such a circle is first met at range D g(b) with
+    g(b) = cos b - sqrt(sin^2(half) - sin^2 b), so D is a one-parameter linear least-squares fit
+    of the measured ranges (noise lies along the rays; bearings are precise), well conditioned
+    where a free circle through a shallow arc is not. The wedge is widened by `wedge_pad`
+    bearing spacings per side: the points stop short of the silhouette by about a column.
+    """
+    if len(points) < arc.wedge_min_points:
+        return None
+    rel = points - viewpoint
+    rng = np.hypot(rel[:, 0], rel[:, 1])
+    if np.any(rng < 1e-6):
+        return None
+    ang = np.arctan2(rel[:, 1], rel[:, 0])
+    mid = math.atan2(float(np.sin(ang).mean()), float(np.cos(ang).mean()))
+    dev = (ang - mid + math.pi) % (2 * math.pi) - math.pi
+    lo, hi = float(dev.min()), float(dev.max())
+    spacing = float(np.median(np.diff(np.sort(dev)))) if len(dev) > 1 else 0.0
+    half = 0.5 * (hi - lo) + arc.wedge_pad * spacing
+    if not (0.0 < half < math.radians(60.0)):
+        return None
+    bis = mid + 0.5 * (lo + hi)
+    b = dev - 0.5 * (lo + hi)  # bearings from the bisector
+    s = math.sin(half)
+    g = np.cos(b) - np.sqrt(np.maximum(s * s - np.sin(b) ** 2, 0.0))
+    inner = np.abs(np.sin(b)) < 0.8 * s  # the edges depend most on the wedge's exact width
+    use = inner if inner.sum() >= 3 else np.ones(len(b), dtype=bool)
+    D = float(g[use] @ rng[use]) / float(g[use] @ g[use])
+    r = D * s
+    if not (math.isfinite(r) and 0.0 < r <= max_radius):
+        return None
+    resid = rng - D * g
+    rms = float(np.sqrt(np.mean(resid[use] ** 2)))
+    if rms > arc.wedge_max_rms_ratio * r + 0.5 * arc.max_rms:
+        return None
+    # it must bulge towards the viewer: the flanks farther than the middle, by at least half what
+    # the circle says, give or take the range noise (a flat face far away bulges too little to
+    # tell; an arc around the viewer, such as an ultrasonic beam's points, does not bulge at all)
+    middle, flanks = np.abs(b) < 0.4 * half, np.abs(b) > 0.6 * half
+    if middle.sum() >= 2 and flanks.sum() >= 2:
+        rise = float(rng[flanks].mean() - rng[middle].mean())
+        expected = D * float(g[flanks].mean() - g[middle].mean())
+        noise = 2.0 * rms * math.sqrt(1.0 / middle.sum() + 1.0 / flanks.sum())
+        if rise < arc.wedge_min_bulge * expected - noise:
+            return None
+    c = viewpoint + D * np.array([math.cos(bis), math.sin(bis)])
+    return c, max(r, float(np.max(np.hypot(*(points - c).T))))
+
+
 def _fit_cluster(
     points: FloatArray,
     cluster_distance: float,
@@ -142,7 +211,9 @@ def _fit_cluster(
     depth: int = 0,
 ) -> None:
     if viewpoint is not None:
-        fitted = _arc_circle(points, viewpoint, max_radius, arc)
+        fitted = _wedge_circle(points, viewpoint, max_radius, arc) if arc.wedge else None
+        if fitted is None:
+            fitted = _arc_circle(points, viewpoint, max_radius, arc)
         if fitted is not None:
             out.append(fitted)
             return

@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from robotd.perception.clustering import cluster_labels, fit_arc_circle, fit_circles
+from robotd.perception.clustering import ArcFitParams, cluster_labels, fit_arc_circle, fit_circles
 
 
 def ring(centre, r, n=40, a0=0.0, a1=2 * math.pi, noise=0.0, seed=0):
@@ -75,8 +75,32 @@ def test_arc_fit_puts_the_centre_behind_the_visible_side():
     err_arc = np.linalg.norm(c_arc[0] - centre)
     assert err_mec > 0.1  # the enclosing circle sits on the chord, in front of the centre
     assert err_arc < 0.03
-    assert r_arc[0] == pytest.approx(r, abs=0.03)
+    assert r - 0.02 < r_arc[0] < r + 0.06  # covers every point: never much smaller
     assert covered(arc, c_arc, r_arc)
+    # the free least-squares circle alone (no wedge model) finds it as well on this clean arc
+    c_free, r_free = fit_circles(arc, cluster_distance=0.2, max_circle_radius=1.0, viewpoint=viewpoint,
+                                 arc_fit=ArcFitParams(wedge=False))
+    assert np.linalg.norm(c_free[0] - centre) < 0.03
+
+
+def test_wedge_fit_on_a_short_noisy_arc_far_away():
+    """Far away, a camera sees a shallow arc with range noise: a free circle fit is ill-posed,
+    the wedge model (circle tangent to the bearings that bound the cluster) is not."""
+    viewpoint = np.array([0.0, 0.0])
+    centre, r = np.array([4.0, 0.5]), 0.3
+    bearing = math.atan2(centre[1], centre[0])
+    half = math.asin(r / np.linalg.norm(centre))
+    b = np.linspace(bearing - 0.85 * half, bearing + 0.85 * half, 12)
+    u = np.stack([np.cos(b), np.sin(b)], axis=1)
+    t = u @ centre
+    ranges = t - np.sqrt(t**2 - (centre @ centre - r * r))  # first hit along each bearing
+    ranges = ranges + np.random.default_rng(5).normal(0.0, 0.03, len(b))
+    pts = u * ranges[:, None]
+    c_mec, _ = fit_circles(pts, cluster_distance=0.3, max_circle_radius=1.0)
+    c_w, r_w = fit_circles(pts, cluster_distance=0.3, max_circle_radius=1.0, viewpoint=viewpoint)
+    assert np.linalg.norm(c_mec[0] - centre) > 0.15
+    assert np.linalg.norm(c_w[0] - centre) < 0.1
+    assert covered(pts, c_w, r_w)
 
 
 def test_arc_fit_refuses_concave_arcs():
