@@ -147,8 +147,7 @@ def run_episode(
             if first_history is None and "mpa_history" in d.extra:
                 first_history = [float(x) for x in d.extra["mpa_history"]]
         pos = world.robot_pose[:2]
-        if len(ctl.global_path):
-            path_err.append(m.point_to_polyline(pos, ctl.global_path))
+        path_err.append(m.point_to_polyline(pos, ctl.global_path) if len(ctl.global_path) else math.inf)
         if reference is not None:
             ref_err.append(m.point_to_polyline(pos, reference.path))
         if cmd.status == "unreachable":
@@ -178,11 +177,12 @@ def run_episode(
         "final_goal_distance_m": world.goal_distance(),
         "path_length_m": length,
         "reference_length_m": ref_len,
-        "path_ratio": (length / ref_len) if (ref_len and status == "reached") else None,
+        # the run stops within the goal tolerance: count the rest of the way so the ratio is >= 1
+        "path_ratio": ((length + world.goal_distance()) / ref_len) if (ref_len and status == "reached") else None,
         "smoothness_rad_per_m": m.smoothness(traj[:, 3], length),
         "turn_in_place_rad": m.turn_in_place(traj[:, 3], traj[:, 4]),
         "control_error_m": m.rms(path_err),
-        "control_error_max_m": max(path_err) if path_err else None,
+        "control_error_max_m": m.percentile(path_err, 100),
         "reference_deviation_m": m.rms(ref_err),
         "step_ms_p50": m.percentile(step_ms, 50),
         "step_ms_p99": m.percentile(step_ms, 99),
@@ -196,6 +196,7 @@ def run_episode(
         "rejected_world_steps": world.rejected_steps,
         "wall_s": time.perf_counter() - wall0,
         "step_ms": [round(x, 3) for x in step_ms],
+        "path_error_m": [round(x, 4) if math.isfinite(x) else None for x in path_err],
         "trajectory": np.round(traj, 4).tolist() if record_trajectory else [],
     }
 
