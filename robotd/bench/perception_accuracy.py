@@ -158,9 +158,20 @@ def markdown(rows: Sequence[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def _floats(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from exc
+
+
 def _add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--width", type=int, default=320, help="image width [px] (height = 3/4 width)")
     p.add_argument("--seeds", type=int, default=2, help="repetitions per (shape, size, range, bearing)")
+    p.add_argument("--ranges", type=_floats, default=DEFAULT_RANGES, help="comma-separated centre ranges [m]")
+    p.add_argument("--sizes", type=_floats, default=DEFAULT_SIZES, help="comma-separated radii / half sides [m]")
+    p.add_argument("--bearings", type=_floats, default=DEFAULT_BEARINGS, help="comma-separated bearings [rad]")
+    p.add_argument("--max-range", type=float, default=6.5, help="perception max_range for the run [m]")
     p.add_argument("--jpeg-quality", type=int, default=85, help="JPEG round trip quality (100 = none)")
     p.add_argument("--shape", action="append", choices=("circle", "box"), help="repeatable; default both")
     p.add_argument("--no-viewpoint", action="store_true", help="enclosing circles only (no arc fit)")
@@ -169,7 +180,8 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _execute(args: argparse.Namespace) -> int:
-    results = run(width=args.width, seeds=args.seeds, jpeg_quality=args.jpeg_quality,
+    results = run(width=args.width, seeds=args.seeds, jpeg_quality=args.jpeg_quality, ranges=args.ranges,
+                  sizes=args.sizes, bearings=args.bearings, max_range=args.max_range,
                   shapes=tuple(args.shape or ("circle", "box")), use_viewpoint=not args.no_viewpoint,
                   subpixel=not args.no_subpixel)
     rows = summarise(results)

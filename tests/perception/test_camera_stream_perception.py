@@ -1,0 +1,48 @@
+"""The whole camera chain: twin renders -> MJPEG over HTTP on 127.0.0.1 -> hal.camera (FFmpeg)
+-> floor contacts -> circles, against the known scene."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from firmware_sim.camera.renderer import SceneView
+from firmware_sim.camera.twin import CameraTwin, CameraTwinParams
+from hal.camera import CameraConfig, CameraDriver
+from robotd.perception.camera_obstacles import CameraObstacleDetector
+from robotd.perception.clustering import fit_circles
+
+POSE = np.array([2.0, 3.0, 0.25])
+CENTRE, RADIUS = np.array([5.2, 4.1]), 0.35
+
+
+def scene() -> SceneView:
+    a = np.linspace(0.0, 2 * np.pi, 64, endpoint=False)
+    cyl = CENTRE + RADIUS * np.stack([np.cos(a), np.sin(a)], axis=1)
+    return SceneView([cyl], [0.6], POSE, (0.0, 0.0, 12.0, 10.0))
+
+
+def test_obstacle_found_through_the_stream():
+    twin = CameraTwin(scene, CameraTwinParams(fps=12))
+    twin.start()
+    driver = CameraDriver(CameraConfig(source=twin.url, backend="ffmpeg"))
+    driver.start()
+    try:
+        end = time.monotonic() + 20.0
+        while driver.latest() is None and time.monotonic() < end:
+            time.sleep(0.02)
+        frame = driver.latest()
+        assert frame is not None
+        detector = CameraObstacleDetector(twin.model)  # the twin's camera is the robot's camera
+        det = detector.detect(frame.image, POSE)
+        assert det.reason == ""
+        centres, radii = fit_circles(det.points, cluster_distance=0.25, max_circle_radius=1.0,
+                                     viewpoint=det.camera_xy)
+        d = np.linalg.norm(centres - CENTRE, axis=1)
+        k = int(np.argmin(d))
+        assert d[k] < 0.1
+        assert abs(radii[k] - RADIUS) < 0.1
+    finally:
+        assert driver.stop()
+        twin.stop()
