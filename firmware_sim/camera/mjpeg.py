@@ -65,6 +65,7 @@ class _Handler(BaseHTTPRequestHandler):
 
     def _stream(self, owner: "MjpegServer") -> None:
         self.request.settimeout(owner.send_timeout)
+        self.request.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)  # no Nagle wait on a part's tail
         self.send_response(200)
         self.send_header("Content-Type", f"multipart/x-mixed-replace; boundary={owner.boundary}")
         self.send_header("Cache-Control", "no-cache, no-store")

@@ -187,7 +187,9 @@ def _open_opencv_capture(cfg: CameraConfig) -> cv2.VideoCapture:
         cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, int(cfg.open_timeout * 1000),
         cv2.CAP_PROP_READ_TIMEOUT_MSEC, int(cfg.read_timeout * 1000),
     ]
-    if cfg.backend in ("ffmpeg", "gstreamer"):
+    if cfg.backend == "ffmpeg":
+        cap = cv2.VideoCapture(cfg.source, api, timeouts + [cv2.CAP_PROP_N_THREADS, 1])
+    elif cfg.backend == "gstreamer":
         cap = cv2.VideoCapture(cfg.source, api, timeouts)
     elif cfg.backend == "any" and isinstance(cfg.source, str):
         cap = cv2.VideoCapture(cfg.source, api, timeouts)
