@@ -163,12 +163,13 @@ def _clip_polygon_near(poly: FloatArray, near: float) -> FloatArray:
     return np.array(out) if out else np.zeros((0, 3))
 
 
-def _draw_order(lo: FloatArray, hi: FloatArray, s_lo: FloatArray, behind: NDArray[np.bool_]) -> tuple[list[int], int]:
+def _draw_order(distance: FloatArray, behind: NDArray[np.bool_]) -> tuple[list[int], int]:
     """Far-to-near order of nodes given `behind[i, j]` = i must be drawn before j.
 
-    Kahn's algorithm, farthest ready node first (`s_lo` is a distance key); a cycle (touching or
-    intersecting outlines) is broken at its farthest node. Returns (order, cycles broken).
+    Kahn's algorithm, farthest ready node first (`distance` [m] breaks ties); a cycle (touching
+    or intersecting outlines) is broken at its farthest node. Returns (order, cycles broken).
     """
+    s_lo = distance
     n = len(s_lo)
     indeg = behind.sum(axis=0).astype(np.int64)
     done = np.zeros(n, dtype=bool)
@@ -368,8 +369,8 @@ class CameraRenderer:
             roi *= (1.0 - alpha)[:, :, None]
             roi += canvas_f
         if noise and p.noise_sigma > 0:
-            grain = np.empty_like(image)
-            cv2.randn(grain, 0.0, p.noise_sigma)
+            grain = self.rng.standard_normal(image.shape, dtype=np.float32)
+            grain *= np.float32(p.noise_sigma)
             image += grain
         self.stats.frames += 1
         for k in ("faces_drawn", "faces_culled", "bad_outlines", "order_cycles"):
@@ -379,6 +380,11 @@ class CameraRenderer:
         return image.astype(np.uint8)
 
     def _draw_faces(self, view, idx, A, B, H, C, owner, a_c, b_c, lo, hi, R_wo, t_wo):
+        """Order and fill the faces `idx` (and visible caps) on the supersampled canvas.
+
+        Returns (canvas BGR, coverage, (row0, row1), (col0, col1)): the canvas and its coverage
+        at `supersample` x the image size, and the image rows and columns anything was drawn in.
+        """
         m, p = self.model, self.params
         s = p.supersample
         canvas = np.zeros((m.height * s, m.width * s, 3), np.uint8)
@@ -423,7 +429,7 @@ class CameraRenderer:
                 big[c, mine] = False
                 key[c] = dist_key[mine].min()
             behind, dist_key = big, key
-        order, cycles = _draw_order(lo, hi, dist_key, behind)
+        order, cycles = _draw_order(dist_key, behind)
         self.stats.order_cycles = cycles
 
         # geometry in the optical frame
