@@ -276,8 +276,18 @@ class SimRig:
 
     @property
     def odrive(self) -> OdriveTwin:
-        """The running ODrive twin (snapshot(), counters) — for inspection."""
+        """The running ODrive twin (snapshot(), counters), for inspection."""
         return self._running(self._odrive, "odrive")
+
+    @property
+    def ultrasonic(self) -> UltrasonicTwin:
+        """The running ultrasonic twin (counters; call true_ranges() under `lock`), for inspection."""
+        return self._running(self._ultrasonic, "ultrasonic")
+
+    @property
+    def camera(self) -> CameraTwin:
+        """The running camera twin (counters, last_render_ms), for inspection."""
+        return self._running(self._camera, "camera")
 
     def ports(self) -> dict[str, Any]:
         """JSON-ready: where the daemon finds the rig (the ports-file document, see docs)."""
