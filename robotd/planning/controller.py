@@ -60,6 +60,7 @@ class Controller:
         self.u_prev = np.zeros(2)
         self.prev_twist = (0.0, 0.0)
         self._reached = False
+        self._aligning = False
 
     @property
     def global_path(self) -> FloatArray:
@@ -96,6 +97,14 @@ class Controller:
             if len(self._path) == 0:
                 return self._finish(self._brake_command(diag, "waiting for a global plan"), t0, "navigating", diag)
             target = self._path_target(pose, dist_goal)
+            heading_error = self._path_heading_error(pose)
+            if abs(v_c) < 0.15 and abs(heading_error) > p.align_threshold:
+                self._aligning = True
+            if self._aligning and abs(heading_error) > p.align_done:
+                u_ref = twist_to_wheels(0.0, self._turn_rate(heading_error, w_c), p.robot.half_track)
+                diag.reason = "turning onto the path"
+                return self._finish(self._filtered(pose, u_ref, obs.obstacles, diag), t0, "navigating", diag)
+            self._aligning = False
 
         local = self.local_planner.plan(pose, v_c, w_c, obs.obstacles, target, self.prev_twist, self.rng)
         diag.dwa_candidates, diag.dwa_admissible, diag.best_score = local.candidates, local.admissible, local.score
@@ -127,14 +136,28 @@ class Controller:
         if self.goal.yaw is not None:
             err = float(wrap_angle(self.goal.yaw - pose[2]))
             if abs(err) > p.yaw_tolerance:
-                w_max = p.robot.alpha_max * p.control_period
-                omega = float(np.clip(2.0 * err, w_c - w_max, w_c + w_max))
-                omega = float(np.clip(omega, -p.robot.omega_max, p.robot.omega_max))
-                u_ref = twist_to_wheels(0.0, omega, p.robot.half_track)
+                u_ref = twist_to_wheels(0.0, self._turn_rate(err, w_c), p.robot.half_track)
                 diag.reason = "aligning to the goal yaw"
                 return self._finish(self._filtered(pose, u_ref, obs.obstacles, diag), t0, "navigating", diag)
         self._reached = True
         return self._finish(self._brake_command(diag, "goal reached"), t0, "goal_reached", diag)
+
+    def _turn_rate(self, err: float, w_c: float) -> float:
+        """Yaw rate that turns in place towards a heading error err [rad], within the window."""
+        p = self.params
+        dw = p.robot.alpha_max * p.control_period
+        # no faster than what can still stop at the target: ω <= sqrt(2 α |err|)
+        limit = min(p.robot.omega_max, math.sqrt(2.0 * p.robot.alpha_max * abs(err)))
+        omega = float(np.clip(2.0 * err, -limit, limit))
+        return float(np.clip(omega, w_c - dw, w_c + dw))
+
+    def _path_heading_error(self, pose: FloatArray) -> float:
+        """Path tangent a little ahead of the robot's progress minus the robot's yaw [rad]."""
+        ahead = pathlib.point_at(self._path, [self.s_robot, self.s_robot + 0.4], self._s_path)
+        d = ahead[1] - ahead[0]
+        if np.hypot(*d) < 1e-6:
+            return 0.0
+        return float(wrap_angle(math.atan2(d[1], d[0]) - pose[2]))
 
     # ------------------------------------------------------------------ global plan
     def _manage_global_plan(self, obs: Observation, pose: FloatArray, diag: Diagnostics) -> None:
@@ -150,7 +173,7 @@ class Controller:
             diag.replan_ms = result.plan.wall_s * 1e3
             diag.extra["mpa_history"] = list(result.plan.history)
             if result.request.goal_id == self._goal_id:
-                self._adopt(result.plan, pose)
+                self._adopt(result.plan, pose, result.request.reason)
 
         static = _static(obs.obstacles, p.moving_speed)
         reason = self._replan_reason(obs.t, pose, static)
@@ -163,6 +186,8 @@ class Controller:
                 seed=int(self.rng.integers(2**31)),
                 warm_start=self.plan,
                 goal_id=self._goal_id,
+                start_heading=float(pose[2]) if abs(self.prev_twist[0]) > 0.05 else None,
+                reason=reason,
             )
             self._last_request_t = obs.t
             if self.runner.submit(self.global_planner, request):
@@ -172,7 +197,7 @@ class Controller:
                     diag.replanned = True
                     diag.replan_ms = result.plan.wall_s * 1e3
                     diag.extra["mpa_history"] = list(result.plan.history)
-                    self._adopt(result.plan, pose)
+                    self._adopt(result.plan, pose, reason)
         diag.global_path = self._path
 
     def _replan_reason(self, t: float, pose: FloatArray, static: ObstacleSet) -> str:
@@ -198,7 +223,11 @@ class Controller:
         exact = static.inflated(self.params.robot.inflation)
         return bool(min_pseudo_distance(ahead, exact).min() >= 0.0)
 
-    def _adopt(self, plan: GlobalPlan, pose: FloatArray) -> None:
+    def _adopt(self, plan: GlobalPlan, pose: FloatArray, reason: str = "") -> None:
+        if plan.collision_free and reason == "periodic improvement" and self.plan is not None and not self._plan_invalid:
+            remaining = float(self._s_path[-1]) - self.s_robot
+            if plan.length > remaining - self.params.global_planner.improvement:
+                return  # not worth a change of path
         if plan.collision_free:
             self.plan = plan
             self._path = pathlib.resample(plan.path, _PATH_SPACING)

@@ -4,7 +4,7 @@ optimised by the marine predators algorithm (the improved variant by default).
 Fitness of a candidate (all candidates at once, vectorised over the population):
 
     length + w_collision * (metres of path with H < 0) * (1 + depth) + w_turn * heading change
-           + w_proximity * ∫ max(0, threshold - H) ds
+           + w_curvature * turning beyond max_curvature + w_proximity * ∫ max(0, threshold - H) ds
 
 with H the minimum pseudo distance of the obstacles inflated by the body-circle radius, the safety
 margin and an extra global clearance, read from a raster (clearance_map). The returned path is
@@ -62,8 +62,13 @@ class GlobalPlanner:
         bounds: Bounds,
         rng: np.random.Generator,
         warm_start: GlobalPlan | None = None,
+        start_heading: float | None = None,
     ) -> GlobalPlan:
-        """Plan from start (2,) to goal (2,) among true-size obstacles inside bounds ((xmin, ymin), (xmax, ymax))."""
+        """Plan from start (2,) to goal (2,) among true-size obstacles inside bounds ((xmin, ymin), (xmax, ymax)).
+
+        start_heading [rad]: for a robot already moving, the curve's second control point is fixed
+        `lead` metres ahead along it, so the new path leaves the way the robot is going.
+        """
         t0 = time.perf_counter()
         prm, robot = self.params, self.robot
         start = np.asarray(start, dtype=float)[:2]
@@ -83,14 +88,19 @@ class GlobalPlanner:
         k = prm.waypoints
         straight = float(np.linalg.norm(goal - start))
         n_samples = int(np.clip(prm.samples_per_metre * 1.6 * straight, 40, 600))
-        basis = pathlib.bspline_basis(k + 2, n_samples)
+        fixed_head = [start]
+        if start_heading is not None and prm.lead > 0:
+            ahead = start + prm.lead * np.array([np.cos(start_heading), np.sin(start_heading)])
+            fixed_head.append(np.clip(ahead, lo, hi))
+        nh = len(fixed_head)
+        basis = pathlib.bspline_basis(k + nh + 1, n_samples)
         # Samples near the start are forgiven when the robot already stands inside the clearance band.
         start_inside = cmap.lookup(start) < 0
         forgive = np.linspace(0, 1, n_samples) * 1.6 * straight < 0.6 if start_inside else None
 
         # The fixed end points' share of every curve, then one matrix product for the free points.
-        ends = basis[:, :1] * start + basis[:, -1:] * goal  # (S, 2)
-        inner = np.ascontiguousarray(basis[:, 1:-1])  # (S, K)
+        ends = basis[:, :nh] @ np.array(fixed_head) + basis[:, -1:] * goal  # (S, 2)
+        inner = np.ascontiguousarray(basis[:, nh:-1])  # (S, K)
 
         def curves(x: FloatArray) -> FloatArray:
             n = x.shape[0]
@@ -103,8 +113,8 @@ class GlobalPlanner:
         lower = np.tile(lo, k)
         upper = np.tile(hi, k)
         seeds = [np.linspace(start, goal, k + 2)[1:-1].ravel()]
-        if warm_start is not None and warm_start.control.shape == (k + 2, 2):
-            seeds.insert(0, np.clip(warm_start.control[1:-1].ravel(), lower, upper))
+        if warm_start is not None and warm_start.control.shape == (k + 2 + (nh - 1), 2):
+            seeds.insert(0, np.clip(warm_start.control[nh:-1].ravel(), lower, upper))
         elif warm_start is not None and len(warm_start.path) >= 2:
             s = pathlib.arc_length(warm_start.path)
             pts = pathlib.point_at(warm_start.path, np.linspace(0, s[-1], k + 2)[1:-1], s)
@@ -148,7 +158,7 @@ class GlobalPlanner:
         ok = bool(h_min >= 0.0)
         return GlobalPlan(
             path=curve,
-            control=np.concatenate([start[None], best.best_x.reshape(k, 2), goal[None]]),
+            control=np.concatenate([np.array(fixed_head), best.best_x.reshape(k, 2), goal[None]]),
             length=float(pathlib.length(curve)),
             collision_free=ok,
             fitness=float(best.best_f),
@@ -186,6 +196,13 @@ def _path_cost(
     collision = (seg * np.clip(-h, 0.0, None) + seg * (h < 0)).sum(axis=1)
     proximity = (seg * np.clip(prm.proximity_threshold - h, 0.0, None)).sum(axis=1)
     heading = np.arctan2(d[..., 1], d[..., 0])
-    dh = np.diff(heading, axis=1)
-    turn = np.abs((dh + np.pi) % (2 * np.pi) - np.pi).sum(axis=1)
-    return seg.sum(axis=1) + prm.w_collision * collision + prm.w_turn * turn + prm.w_proximity * proximity
+    dh = np.abs((np.diff(heading, axis=1) + np.pi) % (2 * np.pi) - np.pi)
+    turn = dh.sum(axis=1)
+    sharp = np.clip(dh - prm.max_curvature * 0.5 * (seg[:, 1:] + seg[:, :-1]), 0.0, None).sum(axis=1)
+    return (
+        seg.sum(axis=1)
+        + prm.w_collision * collision
+        + prm.w_turn * turn
+        + prm.w_curvature * sharp
+        + prm.w_proximity * proximity
+    )

@@ -73,7 +73,7 @@ class DWAParams(_Params):
     horizon: float = Field(3.0, gt=0, description="rollout length of each candidate [s]")
     rollout_dt: float = Field(0.2, gt=0, description="rollout sampling step [s]")
     obstacle_range: float = Field(4.0, gt=0, description="obstacles farther than horizon reach + this are ignored [m]")
-    w_path: float = Field(4.0, ge=0, description="weight of the distance to the global path")
+    w_path: float = Field(10.0, ge=0, description="weight of the distance to the global path")
     w_progress: float = Field(2.0, ge=0, description="weight of the progress along the path / to the goal")
     w_heading: float = Field(0.6, ge=0, description="weight of the heading error to the path tangent")
     w_clearance: float = Field(0.4, ge=0, description="weight of the minimum pseudo distance")
@@ -115,11 +115,15 @@ class GlobalPlannerParams(_Params):
     restarts: int = Field(2, ge=0, description="extra cold MPA runs when the warm run is not collision-free")
     samples_per_metre: float = Field(4.0, gt=0)
     grid_resolution: float = Field(0.1, gt=0, description="cell of the H raster used in the fitness [m]")
-    clearance: float = Field(0.15, ge=0, description="extra inflation for the global path beyond the body circles [m]")
+    clearance: float = Field(0.0, ge=0, description="extra hard inflation for the global path beyond the body circles [m] (the proximity penalty keeps it off obstacles softly)")
     w_collision: float = Field(1000.0, gt=0, description="penalty per metre of path inside an inflated obstacle")
     w_turn: float = Field(0.5, ge=0, description="penalty per radian of heading change [m/rad]")
+    max_curvature: float = Field(0.8, gt=0, description="curvature the robot tracks at speed [1/m]")
+    w_curvature: float = Field(5.0, ge=0, description="penalty per radian of turning beyond max_curvature [m/rad]")
+    lead: float = Field(0.6, ge=0, description="a moving robot's path leaves along its heading for this long [m]")
+    improvement: float = Field(0.3, ge=0, description="a periodic re-plan is adopted only if shorter by this [m]")
     w_proximity: float = Field(1.0, ge=0, description="penalty for pseudo distance below proximity_threshold")
-    proximity_threshold: float = Field(0.5, ge=0)
+    proximity_threshold: float = Field(0.8, ge=0, description="pseudo distance the path keeps if it can (d0)")
     time_budget: float = Field(0.5, gt=0, description="wall-clock budget of one plan [s] (anytime)")
     replan_period: float = Field(5.0, gt=0, description="re-plan at least this often while navigating [s]")
     replan_deviation: float = Field(0.6, gt=0, description="re-plan when the robot is this far from the path [m]")
@@ -146,7 +150,7 @@ class SafetyFilterParams(_Params):
     )
     gamma: float = Field(2.0, gt=0, description="pseudo distance may fall at most at rate gamma * D [1/s]")
     max_constraints: int = Field(12, ge=1, description="nearest (point, obstacle) pairs constrained")
-    w_escape: float = Field(0.3, ge=0, description="weight of the ξ∇H escape push in the QP objective")
+    w_escape: float = Field(0.1, ge=0, description="weight of the ξ∇H escape push in the QP objective")
     max_iter: int = Field(200, ge=10)
     eps: float = Field(1e-7, gt=0)
 
@@ -164,6 +168,10 @@ class ControllerParams(_Params):
     safety: SafetyFilterParams = SafetyFilterParams()
     goal_tolerance: float = Field(0.3, gt=0, description="default goal tolerance [m]")
     yaw_tolerance: float = Field(0.1, gt=0, description="final yaw tolerance when a goal has a yaw [rad]")
+    align_threshold: float = Field(
+        0.6, gt=0, description="a slow robot facing this far off the path turns in place first [rad]"
+    )
+    align_done: float = Field(0.15, gt=0, description="turning in place ends within this of the path heading [rad]")
     workspace: tuple[float, float, float, float] = Field(
         (0.0, 0.0, 30.0, 30.0), description="xmin, ymin, xmax, ymax of the map [m]: bounds of the global planner"
     )

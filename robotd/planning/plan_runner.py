@@ -26,6 +26,8 @@ class PlanRequest:
     seed: int
     warm_start: GlobalPlan | None
     goal_id: int
+    start_heading: float | None = None
+    reason: str = ""
 
 
 @dataclass(frozen=True)
@@ -57,6 +59,7 @@ def _run(planner: GlobalPlanner, request: PlanRequest) -> PlanResult:
         request.bounds,
         np.random.default_rng(request.seed),
         warm_start=request.warm_start,
+        start_heading=request.start_heading,
     )
     return PlanResult(request, plan)
 
