@@ -165,14 +165,17 @@ class SimRig:
             if self._supervisor is not None:
                 return self
             cfg = self.config
-            try:
-                self._open_twins(cfg)
-            except BaseException:
-                self._close_twins()
-                raise
             self._stop.clear()
             self._schedule = FaultSchedule(self._faults)
             self._axis_seen = {}
+            try:
+                self._open_twins(cfg)
+                self._switch_due_faults()  # the faults due now are in place before anything is sent
+                if self._camera is not None:
+                    self._camera.start()
+            except BaseException:
+                self._close_twins()
+                raise
             self._supervisor = threading.Thread(target=self._supervise, name="rig-supervisor", daemon=True)
             self._supervisor.start()
             assert self._odrive is not None
@@ -210,7 +213,6 @@ class SimRig:
                 seed=cfg.seed,
             )
             self._camera = CameraTwin(self._world, params, lock=self.lock)
-            self._camera.start()
 
     def stop(self) -> None:
         """Stop every thread (joined), close the ptys, the stream's sockets and the bus. Idempotent."""
@@ -435,17 +437,19 @@ class SimRig:
             if self._stop.wait(due - now):
                 break
 
-    def _supervise_once(self) -> None:
-        ultrasonic, odrive = self._ultrasonic, self._odrive
-        if ultrasonic is not None:
-            with self.lock:
-                ultrasonic.emit()
-        now = self._world.time
-        for spec, on in self._schedule.due(now):
+    def _switch_due_faults(self) -> None:
+        for spec, on in self._schedule.due(self._world.time):
             try:
                 self.apply_fault(spec, on)
             except (RuntimeError, ValueError) as exc:
                 log.error("fault %s could not be switched %s: %s", spec.describe(), "on" if on else "off", exc)
+
+    def _supervise_once(self) -> None:
+        ultrasonic, odrive = self._ultrasonic, self._odrive
+        self._switch_due_faults()
+        if ultrasonic is not None:
+            with self.lock:
+                ultrasonic.emit()
         truth = self.truth()
         if truth.collided and not self._logged_collision:
             self._logged_collision = True
