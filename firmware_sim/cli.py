@@ -76,7 +76,7 @@ def _config_from(args: argparse.Namespace) -> SimRigConfig:
         "can_interface": args.can_interface,
         "can_channel": args.can_channel,
         "seed": args.seed,
-        "camera_enabled": not args.no_camera,
+        "camera_enabled": sections.pop("camera_enabled", True) and not args.no_camera,
         "camera_port": args.camera_port,
         "camera_fps": args.camera_fps,
         "link_dir": args.link_dir,

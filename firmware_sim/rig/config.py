@@ -21,8 +21,9 @@ from hal.motors.config import MotorsConfig
 from hal.ultrasonic.config import UltrasonicConfig
 from robotd.perception.camera_model import CameraModelParams
 
-#: where a robotd config may keep the camera's pinhole model and mount: a sub-table of [camera]
-CAMERA_MODEL_KEY = "model"
+#: keys of the daemon's [camera] that are not the driver's CameraConfig (robotd.service.config)
+CAMERA_MODEL_KEY = "model"  # sub-table: the camera's pinhole model and mount (CameraModelParams)
+CAMERA_ENABLED_KEY = "enabled"  # false: the robot has no camera (the rig renders none)
 
 
 class RigConfigError(ValueError):
@@ -70,9 +71,10 @@ def load_robotd_sections(path: str | Path) -> dict[str, Any]:
     """The [motors], [ultrasonic] and [camera] sections of a robotd config TOML, validated.
 
     Returns {"motors": MotorsConfig, "ultrasonic": UltrasonicConfig, "camera": CameraConfig,
-    "camera_model": CameraModelParams}, each the default when its section is absent; a
-    [camera.model] sub-table (if any) is the camera's pinhole model and mount. Every other
-    section is ignored. Raises RigConfigError naming the file, the section and the key.
+    "camera_model": CameraModelParams, "camera_enabled": bool}, each the default when absent:
+    [camera] is the driver's CameraConfig plus, as in robotd's config, ``enabled`` and a
+    [camera.model] sub-table (the camera's pinhole model and mount). Every other section is
+    ignored. Raises RigConfigError naming the file, the section and the key.
     """
     source = Path(path)
     try:
@@ -85,11 +87,15 @@ def load_robotd_sections(path: str | Path) -> dict[str, Any]:
     model = camera.pop(CAMERA_MODEL_KEY, {})
     if not isinstance(model, dict):
         raise RigConfigError(f"{source}: [camera] {CAMERA_MODEL_KEY}: expected a table")
+    enabled = camera.pop(CAMERA_ENABLED_KEY, True)
+    if not isinstance(enabled, bool):
+        raise RigConfigError(f"{source}: [camera] {CAMERA_ENABLED_KEY}: expected true or false, got {enabled!r}")
     return {
         "motors": _validate(source, "motors", MotorsConfig, _table(source, data, "motors")),
         "ultrasonic": _validate(source, "ultrasonic", UltrasonicConfig, _table(source, data, "ultrasonic")),
         "camera": _validate(source, "camera", CameraConfig, camera),
         "camera_model": _validate(source, f"camera.{CAMERA_MODEL_KEY}", CameraModelParams, model),
+        "camera_enabled": enabled,
     }
 
 

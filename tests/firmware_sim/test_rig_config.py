@@ -38,6 +38,7 @@ mount = { x = -0.375, y = 0.0, yaw = 3.14159 }
 [camera]
 source = "http://127.0.0.1:8080/stream"
 stall_timeout = 2.0
+enabled = false
 
 [camera.model]
 width = 160
@@ -60,7 +61,9 @@ def test_reads_motors_ultrasonic_camera_and_ignores_other_sections(tmp_path: Pat
     assert ultrasonic.sensors[1].mount.yaw == pytest.approx(math.pi, abs=1e-5)
     assert isinstance(camera, CameraConfig) and camera.stall_timeout == 2.0
     assert isinstance(model, CameraModelParams) and (model.width, model.height, model.pitch_deg) == (160, 120, 25.0)
+    assert sections["camera_enabled"] is False
     config = SimRigConfig(**sections)
+    assert not config.camera_enabled
     assert (config.bus_interface, config.bus_channel) == ("socketcan", "vcan0")
     assert SimRigConfig(**sections, can_interface="virtual").bus_interface == "virtual"
 
@@ -72,6 +75,7 @@ def test_absent_sections_are_the_defaults(tmp_path: Path) -> None:
     assert sections["motors"] == MotorsConfig()
     assert sections["ultrasonic"] == UltrasonicConfig()
     assert sections["camera_model"] == CameraModelParams()
+    assert sections["camera_enabled"] is True
 
 
 @pytest.mark.parametrize(
@@ -83,6 +87,7 @@ def test_absent_sections_are_the_defaults(tmp_path: Path) -> None:
         ("[camera]\nbackend = 'vhs'\n", r"\[camera\] backend:"),
         ("[camera.model]\nhfov_deg = 500\n", r"\[camera\.model\] hfov_deg:"),
         ("[camera]\nmodel = 3\n", r"\[camera\] model: expected a table"),
+        ("[camera]\nenabled = 'yes'\n", r"\[camera\] enabled: expected true or false"),
         ("motors = 5\n", r"\[motors\] must be a table"),
         ("[motors\n", "not valid TOML"),
     ],
