@@ -1,0 +1,436 @@
+"""The daemon's whole configuration: one TOML file, validated before anything touches hardware.
+
+Sections (each a pydantic model with ``extra="forbid"``, so a typo is an error naming the key):
+
+=================  ==========================================================================
+key / section      model
+=================  ==========================================================================
+``robot_id``       the ``robot/<robot_id>/`` zenoh prefix (also ``zenoh.robot_id``)
+``initial_pose``   where the odom frame starts, in the map frame (REP-105): map = odom
+``workspace``      the rectangle goals and the global planner live in (map frame)
+``goal_policy``    goal tolerances accepted from operators
+``goal``           optional goal driven to after start-up
+``planning``       ``robotd.planning.params.ControllerParams``
+``motors``         ``hal.motors.MotorsConfig``
+``ultrasonic``     ``hal.ultrasonic.UltrasonicConfig``
+``camera``         ``hal.camera.CameraConfig`` + ``enabled`` + ``[camera.model]`` (pinhole, mount)
+``perception``     ``PerceptionParams`` + ``[perception.camera]`` (camera floor detection)
+``zenoh``          ``robotd.service.zenoh_config.ZenohConfig``
+``safety``         stale-sensor and motor-fault policies
+``control``        loop rate, deadline, motor arming policy
+``telemetry``      publication rates
+``sim``            run the firmware twin in-process instead of hardware
+=================  ==========================================================================
+
+`load_config(path)` returns a resolved `DaemonConfig` or raises `ConfigError` with one line that
+names the key, the value and what was expected. Resolution fills what follows from other keys:
+with ``sim.enabled`` the scenario gives the default initial pose, workspace and goal;
+``planning.workspace`` comes from ``workspace`` and ``planning.control_period`` from
+``control.rate_hz``; ``zenoh.robot_id`` from ``robot_id``. Setting one of those twice with
+different values is an error, never a silent override. Units: SI (m, s, rad), REP-103 axes.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from hal.camera.config import CameraConfig
+from hal.motors.config import MotorsConfig
+from hal.ultrasonic.config import UltrasonicConfig
+from robotd.perception.camera_model import CameraModelParams
+from robotd.perception.camera_obstacles import CameraPerceptionParams
+from robotd.perception.pipeline import PerceptionParams
+from robotd.planning.params import ControllerParams
+
+from .commands import GoalPolicy, Workspace
+from .messages import ROBOT_ID_PATTERN
+from .zenoh_config import ZenohConfig
+
+
+class ConfigError(ValueError):
+    """A configuration that cannot be used; the message is one line naming key, value, expectation."""
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class PoseConfig(_Section):
+    """A pose of base_link in the map frame: x, y [m], yaw [rad] counter-clockwise from +x."""
+
+    x: float = Field(0.0, description="x [m]")
+    y: float = Field(0.0, description="y [m]")
+    yaw: float = Field(0.0, ge=-math.pi, le=math.pi, description="yaw [rad], in [-pi, pi]")
+
+
+class GoalConfig(_Section):
+    """A goal driven to after start-up, checked like an operator's cmd/goal."""
+
+    x: float = Field(description="goal x [m] (map = odom frame)")
+    y: float = Field(description="goal y [m]")
+    yaw: float | None = Field(None, ge=-math.pi, le=math.pi, description="final heading [rad]; unset: any")
+    tolerance: float | None = Field(None, gt=0, description="arrival radius [m]; unset: goal_policy.default_tolerance")
+
+
+class GoalLimits(_Section):
+    """Tolerances of goals (the rest of `GoalPolicy`; its workspace is the top-level one)."""
+
+    default_tolerance: float = Field(0.3, gt=0, description="arrival radius when a goal gives none [m]")
+    min_tolerance: float = Field(0.05, gt=0, description="smallest arrival radius accepted [m]")
+    max_tolerance: float = Field(5.0, gt=0, description="largest arrival radius accepted [m]")
+
+
+class StalePolicy(_Section):
+    """What a sensor kind's stale data does to the robot."""
+
+    max_age: float = Field(gt=0, description="data older than this is stale [s]")
+    action: Literal["slow", "stop"] = Field(description="slow: cap the wheel speeds at speed_cap; stop: brake to zero")
+    speed_cap: float = Field(0.15, ge=0, description="wheel rim speed cap while stale with action slow [m/s]")
+
+
+class MotorFaultPolicy(_Section):
+    """What heartbeat loss or an axis error does: the robot always stops; then recover or latch."""
+
+    action: Literal["recover", "latch"] = Field(
+        "recover", description="recover: re-arm when the fault clears; latch: stay stopped until cmd/resume"
+    )
+    recovery_delay: float = Field(1.0, ge=0, description="the fault must be gone this long before re-arming [s]")
+    retry_interval: float = Field(2.0, gt=0, description="wait between failed re-arm attempts [s]")
+    max_attempts: int = Field(0, ge=0, description="failed re-arm attempts before latching; 0: no limit")
+
+
+class SafetyConfig(_Section):
+    """The daemon's [safety] section."""
+
+    ultrasonic: StalePolicy = StalePolicy(max_age=0.5, action="slow", speed_cap=0.15)
+    camera: StalePolicy = StalePolicy(max_age=1.0, action="slow", speed_cap=0.25)
+    encoders: StalePolicy = StalePolicy(max_age=0.3, action="stop", speed_cap=0.0)
+    motor_fault: MotorFaultPolicy = MotorFaultPolicy()
+
+
+class ControlConfig(_Section):
+    """The control loop: rate, deadline, when the motors are armed."""
+
+    rate_hz: float = Field(10.0, gt=0, le=100, description="control rate [Hz]; sets planning.control_period")
+    deadline: float | None = Field(
+        None, gt=0, description="a cycle must end this long after its scheduled start [s]; unset: one period"
+    )
+    max_lateness: float = Field(
+        0.5, ge=0, le=10, description="a cycle later than this many periods is skipped (counted), not run"
+    )
+    activate: Literal["on_goal", "at_start"] = Field(
+        "on_goal", description="arm the motors when a goal arrives, or right after start-up"
+    )
+    disarm_when_idle: bool = Field(True, description="set the axes IDLE when there is nothing to drive and the wheels stand")
+    sensor_startup_timeout: float = Field(
+        2.0, ge=0, description="before READY, wait this long for first data from every sensor [s] (not fatal)"
+    )
+    shutdown_timeout: float = Field(0.6, gt=0, description="how long stopping may wait for the axes to go IDLE [s]")
+
+    @property
+    def period(self) -> float:
+        return 1.0 / self.rate_hz
+
+    @property
+    def deadline_s(self) -> float:
+        return self.deadline if self.deadline is not None else self.period
+
+
+class TelemetryConfig(_Section):
+    """How often each topic is published (state goes out every cycle)."""
+
+    obstacles_every: int = Field(2, ge=1, description="publish obstacles every N cycles")
+    plan_every: int = Field(5, ge=1, description="publish the plan every N cycles (and whenever it was re-planned)")
+    ultrasonic_every: int = Field(1, ge=1, description="publish sensors/ultrasonic every N cycles")
+    health_period: float = Field(1.0, gt=0, description="publish health this often [s] (and on every state change)")
+    status_period: float = Field(5.0, gt=0, description="refresh the systemd STATUS= line this often [s]")
+
+
+class SimConfig(_Section):
+    """Run the firmware twin (SimRig) in-process: drivers point at its bus, ptys and stream."""
+
+    enabled: bool = Field(False, description="run the simulated robot instead of hardware")
+    scenario: str = Field("env1", min_length=1, description="shipped scenario name or a scenario TOML path")
+    seed: int = Field(0, ge=0, description="seed of the simulator's noise and disturbances")
+    use_scenario_goal: bool = Field(True, description="without [goal], drive to the scenario's goal")
+    camera_fps: float = Field(8.0, gt=0, le=30, description="frames the twin renders per second")
+    tick_period: float = Field(0.01, gt=0, le=0.05, description="the twin's clock tick (steps the World) [s]")
+    faults: list[str] = Field(
+        default_factory=list, description="timed faults, KIND[:TARGET][=VALUE][@START[-END]] (firmware-sim --fault)"
+    )
+    time_limit: float | None = Field(
+        None, gt=0, description="--until-goal gives up after this long [s]; unset: the scenario's time_limit"
+    )
+
+    @field_validator("faults")
+    @classmethod
+    def _faults(cls, specs: list[str]) -> list[str]:
+        from firmware_sim.rig.faults import FaultError, parse_fault
+
+        for i, text in enumerate(specs):
+            try:
+                parse_fault(text)
+            except FaultError as exc:
+                raise ValueError(f"item {i}: {exc}") from None
+        return specs
+
+
+class CameraSection(CameraConfig):
+    """[camera]: the driver's CameraConfig, whether the camera is used, and its pinhole model."""
+
+    enabled: bool = Field(True, description="use the camera (false: ultrasonic only)")
+    model: CameraModelParams = Field(default_factory=CameraModelParams, description="image size, field of view, mount")
+
+    def driver_config(self, source: int | str | None = None) -> CameraConfig:
+        """The hal CameraConfig part (optionally with another source)."""
+        values = self.model_dump(exclude={"enabled", "model"})
+        if source is not None:
+            values["source"] = source
+        return CameraConfig.model_validate(values)
+
+
+class PerceptionSection(PerceptionParams):
+    """[perception]: the pipeline's PerceptionParams plus [perception.camera] (floor detection)."""
+
+    camera: CameraPerceptionParams = Field(default_factory=CameraPerceptionParams)
+
+    def pipeline_params(self) -> PerceptionParams:
+        return PerceptionParams.model_validate(self.model_dump(exclude={"camera"}))
+
+
+_DERIVED_PLANNING = ("workspace", "control_period")
+
+
+class DaemonConfig(_Section):
+    """Everything robotd reads at start-up. Use `load_config` (or `parse_config`) to build one."""
+
+    robot_id: str = Field("robot1", pattern=ROBOT_ID_PATTERN, description="key prefix robot/<robot_id>/")
+    initial_pose: PoseConfig | None = Field(None, description="odom origin in the map frame; sim: the scenario start")
+    workspace: Workspace | None = Field(None, description="goal and planner bounds; sim: the scenario's field")
+    goal_policy: GoalLimits = GoalLimits()
+    goal: GoalConfig | None = None
+    planning: ControllerParams = ControllerParams()
+    motors: MotorsConfig = MotorsConfig()
+    ultrasonic: UltrasonicConfig = UltrasonicConfig()
+    camera: CameraSection = CameraSection()
+    perception: PerceptionSection = PerceptionSection()
+    zenoh: ZenohConfig = ZenohConfig()
+    safety: SafetyConfig = SafetyConfig()
+    control: ControlConfig = ControlConfig()
+    telemetry: TelemetryConfig = TelemetryConfig()
+    sim: SimConfig = SimConfig()
+
+    @model_validator(mode="after")
+    def _resolve(self) -> "DaemonConfig":
+        scenario = load_sim_scenario(self.sim) if self.sim.enabled else None
+        updates: dict[str, Any] = {}
+
+        # initial pose and workspace: explicit, or the scenario's in simulation
+        pose = self.initial_pose
+        if scenario is not None:
+            start = PoseConfig(x=scenario.start.x, y=scenario.start.y, yaw=math.remainder(scenario.start.yaw, math.tau))
+            if pose is not None and not _same_pose(pose, start):
+                raise ValueError(
+                    f"initial_pose = {_pose_text(pose)}: differs from the start of sim scenario "
+                    f"{self.sim.scenario!r} {_pose_text(start)}; remove initial_pose or make them equal"
+                )
+            pose = start
+        updates["initial_pose"] = pose or PoseConfig()
+        workspace = self.workspace
+        if workspace is None:
+            if scenario is None:
+                raise ValueError("workspace: missing; expected a table {x_min, x_max, y_min, y_max} [m] (map frame)")
+            workspace = Workspace(x_min=0.0, x_max=scenario.world.width, y_min=0.0, y_max=scenario.world.height, margin=0.5)
+        updates["workspace"] = workspace
+        p0 = updates["initial_pose"]
+        if not (workspace.x_min <= p0.x <= workspace.x_max and workspace.y_min <= p0.y <= workspace.y_max):
+            raise ValueError(f"initial_pose = {_pose_text(p0)}: expected a position inside the workspace")
+
+        # planning: workspace and period follow from the top-level keys
+        ws_tuple = (workspace.x_min, workspace.y_min, workspace.x_max, workspace.y_max)
+        period = self.control.period
+        explicit = self.planning.model_fields_set
+        if "workspace" in explicit and tuple(self.planning.workspace) != ws_tuple:
+            raise ValueError(
+                f"planning.workspace = {list(self.planning.workspace)}: set by the top-level [workspace]; remove it"
+            )
+        if "control_period" in explicit and not math.isclose(self.planning.control_period, period):
+            raise ValueError(
+                f"planning.control_period = {self.planning.control_period}: expected 1 / control.rate_hz = {period:g} s;"
+                " set control.rate_hz instead"
+            )
+        updates["planning"] = self.planning.model_copy(update={"workspace": ws_tuple, "control_period": period})
+
+        # one robot: the motors' wheel radius is the planner's
+        r_motor, r_plan = self.motors.transmission.wheel_radius, self.planning.robot.wheel_radius
+        if not math.isclose(r_motor, r_plan):
+            raise ValueError(
+                f"motors.transmission.wheel_radius = {r_motor}: expected planning.robot.wheel_radius = {r_plan}"
+                " (one robot, one wheel radius)"
+            )
+
+        # zenoh key prefix
+        if "robot_id" in self.zenoh.model_fields_set and self.zenoh.robot_id != self.robot_id:
+            raise ValueError(f"zenoh.robot_id = {self.zenoh.robot_id!r}: expected robot_id = {self.robot_id!r} (or leave it out)")
+        updates["zenoh"] = self.zenoh.model_copy(update={"robot_id": self.robot_id})
+
+        limits = self.goal_policy
+        if not limits.min_tolerance <= limits.default_tolerance <= limits.max_tolerance:
+            raise ValueError(
+                f"goal_policy.default_tolerance = {limits.default_tolerance}: expected a value in "
+                f"[min_tolerance {limits.min_tolerance}, max_tolerance {limits.max_tolerance}]"
+            )
+
+        # the initial goal: as given, or the scenario's
+        goal = self.goal
+        if goal is None and scenario is not None and self.sim.use_scenario_goal:
+            g = scenario.goal
+            goal = GoalConfig(x=g.x, y=g.y, yaw=None if g.yaw is None else math.remainder(g.yaw, math.tau), tolerance=g.tolerance)
+        if goal is not None:
+            if not workspace.contains(goal.x, goal.y):
+                raise ValueError(f"goal = ({goal.x:g}, {goal.y:g}): expected a point inside the workspace ({workspace.describe()})")
+            tol = limits.default_tolerance if goal.tolerance is None else goal.tolerance
+            if not limits.min_tolerance <= tol <= limits.max_tolerance:
+                raise ValueError(
+                    f"goal.tolerance = {tol:g}: expected a value in [{limits.min_tolerance:g}, {limits.max_tolerance:g}] m"
+                    " (goal_policy)"
+                )
+            goal = goal.model_copy(update={"tolerance": tol})
+        updates["goal"] = goal
+
+        for key, value in updates.items():
+            object.__setattr__(self, key, value)
+        return self
+
+    # ------------------------------------------------------------------ derived views
+    @property
+    def goal_policy_model(self) -> GoalPolicy:
+        """The GoalPolicy the command server validates goals with."""
+        assert self.workspace is not None
+        return GoalPolicy(workspace=self.workspace, **self.goal_policy.model_dump())
+
+    @property
+    def initial_pose_tuple(self) -> tuple[float, float, float]:
+        assert self.initial_pose is not None
+        return (self.initial_pose.x, self.initial_pose.y, self.initial_pose.yaw)
+
+
+def load_sim_scenario(sim: SimConfig) -> Any:
+    """The `firmware_sim.world.Scenario` named by sim.scenario (ValueError naming the key)."""
+    from firmware_sim.world.random_field import resolve_scenario
+    from firmware_sim.world.scenario import ScenarioError
+
+    try:
+        return resolve_scenario(sim.scenario)
+    except (ScenarioError, ValueError) as exc:
+        raise ValueError(f"sim.scenario = {sim.scenario!r}: {exc}") from None
+
+
+def _same_pose(a: PoseConfig, b: PoseConfig) -> bool:
+    return (
+        math.isclose(a.x, b.x, abs_tol=1e-6)
+        and math.isclose(a.y, b.y, abs_tol=1e-6)
+        and abs(math.remainder(a.yaw - b.yaw, math.tau)) <= 1e-6
+    )
+
+
+def _pose_text(p: PoseConfig) -> str:
+    return f"(x {p.x:g}, y {p.y:g}, yaw {p.yaw:g})"
+
+
+# --------------------------------------------------------------------------- loading
+def _model_at(model: type[BaseModel], loc: tuple[Any, ...]) -> type[BaseModel] | None:
+    """The model class found by following `loc` through nested fields (None if it leaves models)."""
+    current: Any = model
+    for part in loc:
+        if isinstance(part, int):
+            continue
+        if not (isinstance(current, type) and issubclass(current, BaseModel)):
+            return None
+        field = current.model_fields.get(str(part))
+        if field is None:
+            return None
+        current = _first_model(field.annotation)
+        if current is None:
+            return None
+    return current if isinstance(current, type) and issubclass(current, BaseModel) else None
+
+
+def _first_model(annotation: Any) -> type[BaseModel] | None:
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    for arg in getattr(annotation, "__args__", ()) or ():
+        found = _first_model(arg)
+        if found is not None:
+            return found
+    return None
+
+
+def _describe(err: dict[str, Any]) -> str:
+    loc = tuple(p for p in err["loc"])
+    key = ".".join(f"[{p}]" if isinstance(p, int) else str(p) for p in loc).replace(".[", "[")
+    kind = err["type"]
+    msg = str(err["msg"]).removeprefix("Value error, ")
+    if kind == "extra_forbidden":
+        parent = _model_at(DaemonConfig, loc[:-1])
+        known = sorted(parent.model_fields) if parent is not None else []
+        return f"{key}: unknown key" + (f"; expected one of: {', '.join(known)}" if known else "")
+    if kind == "missing":
+        return f"{key}: missing; this key is required"
+    if not key:  # a check across keys: the message names them
+        return msg
+    value = err.get("input")
+    shown = "" if isinstance(value, (dict, list)) else f" = {value!r}"
+    if msg.startswith("Input should be "):
+        return f"{key}{shown}: expected {msg.removeprefix('Input should be ')}"
+    return f"{key}{shown}: {msg}"
+
+
+def parse_config(data: dict[str, Any], source: str = "<config>") -> DaemonConfig:
+    """Validate a decoded TOML table; ConfigError (one line) names the key, value and expectation."""
+    try:
+        return DaemonConfig.model_validate(data)
+    except ValidationError as exc:
+        problems = "; ".join(_describe(e) for e in exc.errors(include_url=False))
+        raise ConfigError(f"{source}: {problems}") from None
+
+
+def load_config(path: str | Path) -> DaemonConfig:
+    """Read and validate the TOML file at `path`."""
+    source = Path(path)
+    try:
+        text = source.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"{source}: cannot read the configuration: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{source}: not UTF-8 text: {exc}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{source}: not valid TOML: {exc}") from None
+    return parse_config(data, str(source))
+
+
+__all__ = [
+    "CameraSection",
+    "ConfigError",
+    "ControlConfig",
+    "DaemonConfig",
+    "GoalConfig",
+    "GoalLimits",
+    "MotorFaultPolicy",
+    "PerceptionSection",
+    "PoseConfig",
+    "SafetyConfig",
+    "SimConfig",
+    "StalePolicy",
+    "TelemetryConfig",
+    "load_config",
+    "load_sim_scenario",
+    "parse_config",
+]

@@ -1,0 +1,101 @@
+"""`robotd`: the robot's service (console script; also `python -m robotd`).
+
+    robotd --config /etc/robotd/config.toml                # the service (systemd runs this)
+    robotd --config config.toml --until-goal               # drive to the goal, print a summary, exit
+    robotd --config config.toml --record run.mcap          # every telemetry message to MCAP
+
+Exit status: 0 clean stop (or goal reached with --until-goal); 2 bad configuration or usage (one
+line on stderr naming the key, the value and what was expected); 1 the daemon could not start
+(zenoh, motors, simulator); with --until-goal 3 unreachable, 4 collision (sim), 5 timeout,
+6 interrupted by a signal. Logs go to stderr, one line per event (journald adds the time).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import logging
+import signal
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from .config import ConfigError, DaemonConfig, load_config
+from .daemon import Daemon, StartupError
+from .summary import RunSummary
+
+log = logging.getLogger("robotd")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="robotd",
+        description="Collision control for a two-wheel differential-drive robot (DWA + minimum pseudo distance + "
+        "improved MPA) at 10 Hz, with zenoh telemetry and commands.",
+    )
+    p.add_argument("--config", default="config.toml", metavar="PATH",
+                   help="the TOML configuration (default: ./config.toml, the embedded default that simulates the robot)")
+    p.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"],
+                   help="log verbosity on stderr (default INFO)")
+    p.add_argument("--record", metavar="FILE", help="record every telemetry message of the run to this MCAP file")
+    p.add_argument("--until-goal", action="store_true",
+                   help="exit when the goal is reached (0) or cannot be (3 unreachable, 4 collision, 5 timeout); "
+                   "print a summary of the run")
+    p.add_argument("--timeout", type=float, metavar="S",
+                   help="with --until-goal: give up after S seconds (default with [sim]: the scenario's time limit)")
+    p.add_argument("--summary-json", metavar="FILE", help="also write the run summary as JSON to FILE")
+    return p
+
+
+def _setup_logging(level: str) -> None:
+    logging.basicConfig(stream=sys.stderr, level=getattr(logging, level),
+                        format="%(levelname)s %(name)s: %(message)s", force=True)
+
+
+def check_config(path: str | Path) -> DaemonConfig:
+    """Load and fully validate the configuration, including the files it names (zenoh auth)."""
+    from .zenoh_config import ZenohConfigError, session_config
+
+    cfg = load_config(path)
+    try:
+        session_config(cfg.zenoh)
+    except ZenohConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+    return cfg
+
+
+async def _serve(daemon: Daemon) -> RunSummary:
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        loop.add_signal_handler(sig, daemon.request_stop, sig.name)
+    return await daemon.run()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    _setup_logging(args.log_level)
+    if args.timeout is not None and not args.timeout > 0:
+        print("robotd: --timeout must be > 0 seconds", file=sys.stderr)
+        return 2
+    try:
+        cfg = check_config(args.config)
+    except ConfigError as exc:
+        print(f"robotd: {exc}", file=sys.stderr)
+        return 2
+    daemon = Daemon(cfg, record=args.record, until_goal=args.until_goal, timeout=args.timeout)
+    try:
+        summary = asyncio.run(_serve(daemon))
+    except StartupError as exc:
+        print(f"robotd: cannot start: {exc}", file=sys.stderr)
+        return 1
+    print(summary.to_text(), flush=True)
+    if args.summary_json:
+        try:
+            Path(args.summary_json).write_text(summary.to_json() + "\n", encoding="utf-8")
+        except OSError as exc:
+            print(f"robotd: cannot write {args.summary_json}: {exc}", file=sys.stderr)
+    return summary.exit_code if args.until_goal else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
