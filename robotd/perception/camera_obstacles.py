@@ -168,15 +168,17 @@ class CameraObstacleDetector:
         # below the contact the floor's own colour from the model is steadier than one textured pixel
         floor_model = self.segmenter.model_bgr()
         floor = 0.5 * floor + 0.5 * floor_model[None, :]
+        # all three channels: JPEG keeps brightness at full resolution and colour at half, so
+        # dropping the grey component (insensitive to floor brightness) loses more than it gains
         span = obstacle - floor
         span2 = np.einsum("ij,ij->i", span, span)
         offsets = np.arange(-w, w + 1)
-        window = img[r[:, None] + offsets[None, :], c[:, None]]  # (n, 2w+1, 3)
+        window = img[r[:, None] + offsets[None, :], c[:, None]] - floor[:, None, :]  # (n, 2w+1, 3)
         with np.errstate(divide="ignore", invalid="ignore"):
-            cover = np.einsum("ikj,ij->ik", window - floor[:, None, :], span) / span2[:, None]
+            cover = np.einsum("ikj,ij->ik", window, span) / span2[:, None]
         cover = np.clip(cover, 0.0, 1.0)
         refined = (r - w - 0.5) + cover.sum(axis=1)
-        good = span2 > 20.0**2
+        good = span2 > 15.0**2
         out = edge.copy()
         idx = np.flatnonzero(ok)
         out[idx[good]] = refined[good]

@@ -46,8 +46,11 @@ class ArcFitParams:
     Wedge model (tried first when `wedge`): wedge_min_points; wedge_max_rms_ratio: RMS range
     residual at most this times the radius (+ max_rms / 2); wedge_pad: the wedge is widened by
     this many bearing spacings per side (the camera's contacts stop about a column short of the
-    silhouette); wedge_min_bulge: the flanks must lie at least this share of the modelled rise
-    farther than the middle, less twice the noise of that difference.
+    silhouette); wedge_range_noise [1/m]: range noise expected at distance D is at least this
+    times D^2 (a camera's range resolution falls with the square of the range), which widens
+    the RMS allowance and the flank test;
+    wedge_noise_sigmas: the flanks must lie at least as much farther than the middle as a flat
+    face's would, less this many standard errors of that difference.
     """
 
     min_points: int = 8
@@ -59,7 +62,8 @@ class ArcFitParams:
     wedge_min_points: int = 4
     wedge_max_rms_ratio: float = 0.25
     wedge_pad: float = 1.0
-    wedge_min_bulge: float = 0.5
+    wedge_noise_sigmas: float = 2.0
+    wedge_range_noise: float = 0.003
 
 
 DEFAULT_ARC_FIT = ArcFitParams()
@@ -145,7 +149,8 @@ def _arc_circle(points: FloatArray, viewpoint: FloatArray, max_radius: float, ar
     facing = math.cos(mean_dir) * to_view[0] + math.sin(mean_dir) * to_view[1]
     if facing < 0.5 * float(np.hypot(*to_view)):
         return None
-    return c, max(r, float(np.max(np.hypot(*rel.T))))
+    cover = max(r, float(np.max(np.hypot(*rel.T))))
+    return (c, cover) if cover <= max_radius else None
 
 
 def _wedge_circle(points: FloatArray, viewpoint: FloatArray, max_radius: float, arc: ArcFitParams) -> tuple[FloatArray, float] | None:
@@ -185,20 +190,26 @@ def _wedge_circle(points: FloatArray, viewpoint: FloatArray, max_radius: float, 
         return None
     resid = rng - D * g
     rms = float(np.sqrt(np.mean(resid[use] ** 2)))
-    if rms > arc.wedge_max_rms_ratio * r + 0.5 * arc.max_rms:
+    if rms > arc.wedge_max_rms_ratio * r + 0.5 * arc.max_rms + arc.wedge_range_noise * D * D:
         return None
-    # it must bulge towards the viewer: the flanks farther than the middle, by at least half what
-    # the circle says, give or take the range noise (a flat face far away bulges too little to
-    # tell; an arc around the viewer, such as an ultrasonic beam's points, does not bulge at all)
+    # it must not curve around the viewer: the flanks at least as much farther than the middle
+    # as a flat face's would be, give or take the range noise (an ultrasonic beam's arc at one
+    # range, or the inside of a U, is not a round obstacle; a far flat face cannot be told from
+    # one, and its wedge circle stays in the unseen space behind it)
     middle, flanks = np.abs(b) < 0.4 * half, np.abs(b) > 0.6 * half
     if middle.sum() >= 2 and flanks.sum() >= 2:
         rise = float(rng[flanks].mean() - rng[middle].mean())
-        expected = D * float(g[flanks].mean() - g[middle].mean())
-        noise = 2.0 * rms * math.sqrt(1.0 / middle.sum() + 1.0 / flanks.sum())
-        if rise < arc.wedge_min_bulge * expected - noise:
+        flat = float(rng[middle].mean()) * float(np.mean(1.0 / np.cos(b[flanks])) - np.mean(1.0 / np.cos(b[middle])))
+        by_bearing = rng[np.argsort(b)]
+        second = by_bearing[2:] - 2.0 * by_bearing[1:-1] + by_bearing[:-2]
+        sigma = math.sqrt(float(np.mean(second**2)) / 6.0) if len(second) else 0.0  # per-point range noise
+        sigma = max(sigma, arc.wedge_range_noise * D * D)
+        noise = arc.wedge_noise_sigmas * sigma * math.sqrt(1.0 / middle.sum() + 1.0 / flanks.sum())
+        if rise < flat - noise:
             return None
     c = viewpoint + D * np.array([math.cos(bis), math.sin(bis)])
-    return c, max(r, float(np.max(np.hypot(*(points - c).T))))
+    cover = max(r, float(np.max(np.hypot(*(points - c).T))))
+    return (c, cover) if cover <= max_radius else None
 
 
 def _fit_cluster(
