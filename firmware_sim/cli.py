@@ -22,6 +22,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import can
 from pydantic import ValidationError
 
 from firmware_sim.rig import FaultError, RigConfigError, SimRig, SimRigConfig, load_robotd_sections, parse_fault
@@ -137,7 +138,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         try:
             rig.start()
-        except Exception as exc:
+        except (can.CanError, OSError, ValueError, ImportError) as exc:  # python-can's ways to say "no such bus"
             log.error("cannot start the rig on %s:%s: %s", config.bus_interface, config.bus_channel, exc)
             return 1
         try:

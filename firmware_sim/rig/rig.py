@@ -26,7 +26,7 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
-from typing import Any, Literal
+from typing import Any, Literal, Self
 
 import can
 import numpy as np
@@ -159,7 +159,7 @@ class SimRig:
     def running(self) -> bool:
         return self._supervisor is not None
 
-    def start(self) -> SimRig:
+    def start(self) -> Self:
         """Open the bus, the ptys and the stream; start the threads. Idempotent."""
         with self._state_lock:
             if self._supervisor is not None:
@@ -193,7 +193,9 @@ class SimRig:
 
     def _open_twins(self, cfg: SimRigConfig) -> None:
         self._bus = self._bus_factory(cfg.bus_interface, cfg.bus_channel)
-        twin_cfg = twin_config_for(cfg.motors, tick_period=cfg.tick_period, seed=cfg.seed, send_timeout=cfg.motors.send_timeout)
+        twin_cfg = twin_config_for(
+            cfg.motors, tick_period=cfg.tick_period, seed=cfg.seed, send_timeout=cfg.motors.send_timeout
+        )
         plant = _LockedWorldPlant(WorldPlant(self._world, cfg.motors.transmission), self.lock)
         self._odrive = OdriveTwin(self._bus, plant, twin_cfg)
         self._ultrasonic = UltrasonicTwin(
@@ -247,7 +249,7 @@ class SimRig:
         self._odrive = self._camera = self._ultrasonic = None
         self._bus = None
 
-    def __enter__(self) -> SimRig:
+    def __enter__(self) -> Self:
         return self.start()
 
     def __exit__(self, *exc: object) -> None:
