@@ -112,17 +112,22 @@ class CameraObstacleDetector:
         cols = np.flatnonzero(has)
         rows = v_b[cols]
         # a contact is the image of a floor curve: the boundary runs across the column, so the
-        # columns beside it are obstacle just above it too. Where it is steep (more than a row per
-        # column), the column crosses a vertical silhouette edge above the floor, whose
-        # back-projection would lie far behind it. Tested two columns out and two rows up, which
-        # keeps the slope limit and ignores a pixel of JPEG colour bleeding.
-        step = 2
-        above = np.maximum(rows - step, 0)
-        left_ok = (cols < step) | not_floor[above, np.maximum(cols - step, 0)]
-        right_ok = (cols > m.width - 1 - step) | not_floor[above, np.minimum(cols + step, m.width - 1)]
+        # neighbouring columns are obstacle just above it too. Where it is steep (more than a row
+        # per column), the column crosses a vertical silhouette edge above the floor, whose
+        # back-projection would lie far behind it.
+        above = np.maximum(rows - 1, 0)
+        left_ok = (cols == 0) | not_floor[above, np.maximum(cols - 1, 0)]
+        right_ok = (cols == m.width - 1) | not_floor[above, np.minimum(cols + 1, m.width - 1)]
         across = left_ok & right_ok
         self.counters["silhouette_edges"] += int((~across).sum())
         cols, rows = cols[across], rows[across]
+        # a floor curve spans neighbouring columns; a lone contact is a silhouette edge that
+        # slipped through (JPEG colour bleeds a pixel sideways) or an object below the resolution
+        kept = np.zeros(m.width + 2, dtype=bool)
+        kept[cols + 1] = True
+        lone = ~(kept[cols] | kept[cols + 2])
+        self.counters["lone_contacts"] += int(lone.sum())
+        cols, rows = cols[~lone], rows[~lone]
         clipped = rows >= m.height - 1
         edge = rows + 0.5
         if p.subpixel and len(cols):
