@@ -33,6 +33,7 @@ different values is an error, never a silent override. Units: SI (m, s, rad), RE
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from pathlib import Path
 from typing import Any, Literal
@@ -386,9 +387,18 @@ def _describe(err: dict[str, Any]) -> str:
         return msg
     value = err.get("input")
     shown = "" if isinstance(value, (dict, list)) else f" = {value!r}"
-    if msg.startswith("Input should be "):
-        return f"{key}{shown}: expected {msg.removeprefix('Input should be ')}"
-    return f"{key}{shown}: {msg}"
+    return f"{key}{shown}: {_expectation(msg)}"
+
+
+def _expectation(msg: str) -> str:
+    """pydantic's "Input should be X" as "expected X" (other messages unchanged)."""
+    m = re.match(r"^(?:Input|String|Value|List|Tuple|Dictionary|Number) should (be|match|have) (.*)$", msg, re.S)
+    if not m:
+        return msg
+    verb, rest = m.groups()
+    if verb == "match":
+        return f"expected a string matching {rest.removeprefix('pattern ')}"
+    return f"expected {rest}"
 
 
 def parse_config(data: dict[str, Any], source: str = "<config>") -> DaemonConfig:

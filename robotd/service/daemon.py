@@ -140,7 +140,7 @@ class Daemon:
         self._time_to_goal: float | None = None
         self._motor_generation = 0
         self._last_health_t = -math.inf
-        self._last_health_states: tuple[tuple[str, str], ...] = ()
+        self._last_health_states: tuple[Any, ...] = ()
         self._last_status = ("", "")
         self._last_status_t = -math.inf
         self._collision_logged = False
@@ -387,10 +387,12 @@ class Daemon:
         if self.motors.generation != self._motor_generation:  # a fresh driver: positions restart
             self._motor_generation = self.motors.generation
             self.odometry.rebase()
-        self.odometry.update(ms.left.position, ms.right.position)
+        max_age = cfg.safety.encoders.max_age  # an old estimate is no measurement: skipped, NaN
+        left, right = (w if w.encoder_age <= max_age else None for w in (ms.left, ms.right))
+        self.odometry.update(left and left.position, right and right.position)
         pose = self.odometry.pose
         self.pose_history.add(now, pose)
-        wheel_speeds = np.array([_or_nan(ms.left.velocity), _or_nan(ms.right.velocity)])
+        wheel_speeds = np.array([_or_nan(left and left.velocity), _or_nan(right and right.velocity)])
         v, w = (float(x) for x in wheels_to_twist(wheel_speeds, cfg.planning.robot.half_track))
         ranges = self.ultrasonic.ranges(now)
         detection = self.camera_worker.take() if self.camera_worker is not None else None
@@ -505,11 +507,20 @@ class Daemon:
             pub.publish("plan", PlanMsg.from_diagnostics(rid, stamp, cmd.diagnostics))
         if self.cycle % tcfg.ultrasonic_every == 0 and self.ultrasonic is not None:
             pub.publish("sensors/ultrasonic", tb.ultrasonic_msg(rid, stamp, self.ultrasonic, now))
-        components = self._components(now, ms)
-        states = tuple((c["name"], c["state"]) for c in components)
+        states = self._component_states(now, ms)
         if states != self._last_health_states or now - self._last_health_t >= tcfg.health_period:
             self._last_health_states, self._last_health_t = states, now
-            pub.publish("health", tb.health_msg(rid, stamp, components, self.stats, pub.stats()))
+            pub.publish("health", tb.health_msg(rid, stamp, self._components(now, ms), self.stats, pub.stats()))
+
+    def _component_states(self, now: float, ms: MotorsState) -> tuple[Any, ...]:
+        """What decides whether health changed (cheap: no counters, no percentiles)."""
+        assert self.motors is not None and self.ultrasonic is not None
+        parts: list[Any] = [ms.health.get("state"), bool(self.motors.fault), bool(self.unreachable_reason),
+                            "encoders" in self.stale.stale]
+        parts.extend(port.health.state(now) for port in self.ultrasonic.ports.values())
+        if self.camera is not None:
+            parts.append(self.camera.health.state(now))
+        return tuple(parts)
 
     def _components(self, now: float, ms: MotorsState) -> list[dict[str, Any]]:
         assert self.motors is not None and self.ultrasonic is not None and self.pipeline is not None

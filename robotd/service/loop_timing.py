@@ -2,8 +2,8 @@
 
 Schedule: slot k starts at ``start + k * period`` (no drift: a slow cycle delays the next one
 but not the grid). A cycle that would start more than ``max_lateness`` periods after its slot is
-not run late; the loop skips to the first slot that is not yet past, and the skipped slots are
-counted. Words used throughout (health, summary, docs):
+not run late; the loop goes on with the newest slot that is at most that late (or else the next
+one), and the skipped slots are counted. Words used throughout (health, summary, docs):
 
 - cycle time: from the start of a cycle's work to its end [ms];
 - step time: the controller's `step` alone [ms];
@@ -41,10 +41,12 @@ class CycleSchedule:
     def advance(self, now: float) -> int:
         """Move to the next slot (skipping those too far in the past); returns the slots skipped."""
         self.k += 1
-        if now - self.due <= self.max_lateness * self.period:
+        allowed = self.max_lateness * self.period
+        if now - self.due <= allowed:
             return 0
-        first_not_past = math.ceil((now - self.start) / self.period - 1e-9)
-        skipped = max(0, first_not_past - self.k)
+        latest = math.floor((now - self.start) / self.period + 1e-9)  # the newest slot already begun
+        target = latest if now - (self.start + latest * self.period) <= allowed else latest + 1
+        skipped = max(0, target - self.k)
         self.k += skipped
         return skipped
 

@@ -27,6 +27,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import re
 from collections import Counter
 from collections.abc import Callable, Coroutine
 from typing import Any
@@ -183,7 +184,8 @@ class MotorSupervisor:
             then = "latched until cmd/resume" if self.latched else "re-arming when it clears"
             self._report("fault", f"motors: {reason}; robot stopped, {then}", "error", {"component": "motors", "reason": reason})
         elif reason and reason != self.fault:
-            log.info("motors: fault now: %s", reason)
+            if _gist(reason) != _gist(self.fault):  # not just a longer silence
+                log.info("motors: fault now: %s", reason)
             self.fault = reason
         elif not reason and self.fault and not self.busy:
             self._report("fault_cleared", f"motors: fault cleared ({self.fault})", "info", {"component": "motors"})
@@ -273,3 +275,8 @@ class MotorSupervisor:
             )
         else:
             log.warning("motors: %s failed (attempt %d): %s", what, self.attempts, exc)
+
+
+def _gist(reason: str) -> str:
+    """The reason without its durations ("silent for 0.42 s")."""
+    return re.sub(r"\d+(\.\d+)? s\b", "", reason)
