@@ -41,7 +41,6 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from hal.ultrasonic.config import UltrasonicSensorConfig
 from robotd.planning.obstacles import ObstacleSet
-from robotd.planning.params import RobotParams
 
 from .clustering import cluster_labels
 from .clustering import fit_circles as default_fit_circles
@@ -82,8 +81,11 @@ class PerceptionParams(BaseModel):
     ultrasonic_max_circle_radius: float = Field(
         0.2, gt=0, description="circles covering ultrasonic arcs are at most this big [m]"
     )
-    safety_margin: float | None = Field(
-        None, ge=0, description="added to every fitted radius [m]; None: RobotParams.safety_margin"
+    safety_margin: float = Field(
+        0.0,
+        ge=0,
+        description="extra radius for sensor noise [m]; the paper's 10-20 % margin is already added by the "
+        "planner (RobotParams.safety_margin inflates every obstacle), so the default adds nothing more",
     )
     tracker: TrackerParams = TrackerParams()
 
@@ -108,8 +110,7 @@ class PerceptionFrame:
 class PerceptionPipeline:
     """Ultrasonic + camera -> tracked obstacles. See the module docstring for the steps.
 
-    sensors: the ultrasonic sensors' configs (mount poses, cones, limits); robot: for the default
-    safety margin; fit_circles: the circle fitter (default: robotd.perception.clustering's).
+    sensors: the ultrasonic sensors' configs (mount poses, cones, limits); fit_circles: the circle fitter (default: robotd.perception.clustering's).
     `stats` counts rejected input by reason; `last` is the latest `PerceptionFrame`.
     """
 
@@ -117,14 +118,11 @@ class PerceptionPipeline:
         self,
         params: PerceptionParams | None = None,
         sensors: Sequence[UltrasonicSensorConfig] = (),
-        robot: RobotParams | None = None,
         fit_circles: CircleFitter | None = None,
     ) -> None:
         self.params = params or PerceptionParams()
-        robot = robot or RobotParams()
-        margin = robot.safety_margin if self.params.safety_margin is None else self.params.safety_margin
         self.array = UltrasonicArray.from_configs(list(sensors))
-        self.tracker = ObstacleTracker(self.params.tracker, safety_margin=margin)
+        self.tracker = ObstacleTracker(self.params.tracker, safety_margin=self.params.safety_margin)
         self.fit_circles: CircleFitter = fit_circles or default_fit_circles
         self.stats: Counter[str] = Counter()
         self.last: PerceptionFrame | None = None

@@ -166,8 +166,11 @@ class Daemon:
 
     def decide(self, command: OperatorCommand) -> Decision:
         """An operator command, validated by the command server; runs on the loop, never blocks."""
+        if self.motors is None or not self.ready.is_set():
+            return Decision.reject("robotd is starting up (HAL not configured yet); try again")
+        if self._stop.is_set() and command.name != "estop":
+            return Decision.reject("robotd is shutting down")
         if command.name == "goal" and command.goal is not None:
-            assert self.motors is not None
             if self.motors.estopped:
                 return Decision.reject("e-stop latched: send cmd/resume first")
             if self.motors.latched:
@@ -182,7 +185,6 @@ class Daemon:
             self.estop(command.note or "cmd/estop")
             return Decision.accept("e-stop latched until cmd/resume")
         if command.name == "resume":
-            assert self.motors is not None
             if self.motors.estopped or self.motors.latched:
                 what = "e-stop" if self.motors.estopped else "motor fault latch"
                 self.motors.resume()
@@ -241,7 +243,7 @@ class Daemon:
             raise StartupError(f"motors: {exc}") from exc
         self.ultrasonic = UltrasonicDriver(us_cfg)
         self.ultrasonic.start()
-        self.pipeline = PerceptionPipeline(cfg.perception.pipeline_params(), us_cfg.sensors, cfg.planning.robot)
+        self.pipeline = PerceptionPipeline(cfg.perception.pipeline_params(), us_cfg.sensors)
         if cam_cfg is not None:
             self.camera = CameraDriver(cam_cfg)
             self.camera.start()

@@ -12,7 +12,6 @@ from hal.ultrasonic import paper_layout
 from robotd.perception.camera_obstacles import CameraDetection
 from robotd.perception.pipeline import PerceptionParams, PerceptionPipeline
 from robotd.perception.tracker import TrackerParams
-from robotd.planning.params import RobotParams
 
 DT = 0.1
 NONE = {"front_left": math.inf, "front_right": math.inf, "left": math.inf, "right": math.inf}
@@ -77,7 +76,7 @@ def test_camera_obstacle_moving_across_gets_its_velocity() -> None:
     assert len(out) == 1
     assert out.velocity[0] == pytest.approx(v, abs=0.1)
     assert out.center[0] == pytest.approx(truth + v * 3.9, abs=0.1)
-    assert out.semi_axes[0, 0] == pytest.approx(0.3 + RobotParams().safety_margin, abs=0.05)
+    assert out.semi_axes[0, 0] == pytest.approx(0.3, abs=0.05)  # no margin by default: the planner adds it
     assert pp.last.observe_velocity.all()
 
 
@@ -149,17 +148,14 @@ def test_ultrasonic_free_space_forgets_but_no_information_does_not() -> None:
         assert (len(out) > 0) == kept, after
 
 
-def test_margin_comes_from_the_robot_unless_configured() -> None:
+def test_extra_margin_is_added_to_fitted_radii() -> None:
     readings = {**NONE, "left": 1.0}
-    radii = {}
-    for margin in (None, 0.0, 0.2):
-        pp = PerceptionPipeline(PerceptionParams(safety_margin=margin), sensors=paper_layout(),
-                                robot=RobotParams(safety_margin=0.1))
+    for margin in (0.0, 0.2):
+        pp = PerceptionPipeline(PerceptionParams(safety_margin=margin), sensors=paper_layout())
         for k in range(2):
             out = pp.update(k * DT, [0.0, 0.0, 0.0], readings)
-        radii[margin] = float(out.semi_axes[0, 0])
         fitted = pp.tracker.tracks[0].radius
-        assert radii[margin] == pytest.approx(fitted + (0.1 if margin is None else margin))
+        assert float(out.semi_axes[0, 0]) == pytest.approx(fitted + margin)
 
 
 def test_bad_input_is_counted_not_raised() -> None:
