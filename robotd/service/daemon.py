@@ -390,11 +390,12 @@ class Daemon:
             self._motor_generation = self.motors.generation
             self.odometry.rebase()
         max_age = cfg.safety.encoders.max_age  # an old estimate is no measurement: skipped, NaN
-        left, right = (w if w.encoder_age <= max_age else None for w in (ms.left, ms.right))
-        self.odometry.update(left and left.position, right and right.position)
+        fresh = [w.encoder_age <= max_age for w in (ms.left, ms.right)]
+        positions = [w.position if ok else None for w, ok in zip((ms.left, ms.right), fresh)]
+        self.odometry.update(positions[0], positions[1])
         pose = self.odometry.pose
         self.pose_history.add(now, pose)
-        wheel_speeds = np.array([_or_nan(left and left.velocity), _or_nan(right and right.velocity)])
+        wheel_speeds = np.array([_or_nan(w.velocity) if ok else math.nan for w, ok in zip((ms.left, ms.right), fresh)])
         v, w = (float(x) for x in wheels_to_twist(wheel_speeds, cfg.planning.robot.half_track))
         ranges = self.ultrasonic.ranges(now)
         detection = self.camera_worker.take() if self.camera_worker is not None else None
@@ -420,7 +421,7 @@ class Daemon:
         # ---- decide
         goal = None if self.motors.estopped else self.goal
         cmd = self.controller.step(Observation(now, pose, wheel_speeds, obstacles, goal))
-        self._follow(cmd, now)
+        self._follow(cmd)
         max_delta = cfg.planning.robot.wheel_accel_max * cfg.control.period
         u = shape_command(cmd.wheel_speeds, self.last_command, limits, max_delta)
         if not self.motors.ready:
@@ -434,7 +435,7 @@ class Daemon:
         self._status(now, pose, v)
         return cmd.diagnostics.step_ms
 
-    def _follow(self, cmd: Command, now: float) -> None:
+    def _follow(self, cmd: Command) -> None:
         """Events from what the controller says about the goal."""
         if self.goal is None:
             return
