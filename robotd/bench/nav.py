@@ -29,7 +29,7 @@ from firmware_sim.world.random_field import resolve_scenario
 from firmware_sim.world.reference_path import ReferencePath, reference_path
 from firmware_sim.world.scenario import ScenarioError
 
-from . import nav_figures, nav_report
+from . import nav_figures, nav_report, nav_sensors  # noqa: F401  (nav_sensors registers "sensors")
 from .nav_episode import PERCEPTION_MODES, PLANNERS, run_episode
 
 DEFAULT_SCENARIOS = ("env1", "env2", "env3")

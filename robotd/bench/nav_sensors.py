@@ -1,0 +1,60 @@
+"""Perception mode "sensors" of robotd-bench nav: the closed loop sees the world only through the
+simulated sensors and the daemon's own parsing and perception code.
+
+Every control period, in simulated time:
+- the four ultrasonic twins ray-cast the World and emit A02YYUW bytes, which go through
+  hal.ultrasonic's parser (UltrasonicPort.feed) exactly as bytes from a serial port would;
+- the camera twin renders the robot's view, JPEG-encodes it as the MJPEG stream does, and the
+  decoded frame goes through robotd.perception.camera_obstacles (floor segmentation, IPM);
+- robotd.perception.pipeline fuses both into tracked circles; the map's border walls (known) are
+  added as the daemon's workspace would.
+
+The robot's pose is the true pose: localisation is outside what this mode measures (the daemon
+itself runs on odometry).
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from firmware_sim.camera.renderer import CameraRenderer
+from firmware_sim.camera.twin import view_of
+from firmware_sim.ultrasonic_twin import UltrasonicTwin
+from firmware_sim.world import World
+from firmware_sim.world.world import wall_obstacles
+from hal.ultrasonic import UltrasonicConfig, UltrasonicDriver, paper_layout
+from robotd.perception.camera_model import CameraModel
+from robotd.perception.camera_obstacles import CameraObstacleDetector
+from robotd.perception.pipeline import PerceptionPipeline
+from robotd.planning.obstacles import ObstacleSet
+
+from .nav_episode import Perceived, Perception, register_perception
+
+JPEG_QUALITY = 85  # as the camera twin's MJPEG stream
+
+
+def sensors_perception(world: World, seed: int) -> Perception:
+    sensors = paper_layout()
+    twin = UltrasonicTwin(world, sensors, open_ptys=False, seed=seed)
+    driver = UltrasonicDriver(UltrasonicConfig(sensors=sensors))
+    model = CameraModel()
+    renderer = CameraRenderer(model, seed=seed)
+    detector = CameraObstacleDetector(model)
+    pipeline = PerceptionPipeline(sensors=sensors)
+    walls = wall_obstacles(world.width, world.height)
+
+    def observe(w: World) -> Perceived:
+        for name, data in twin.frames().items():
+            driver.ports[name].feed(data, now=w.time)
+        image = renderer.render(view_of(w))
+        ok, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+        frame = cv2.imdecode(jpeg, cv2.IMREAD_COLOR) if ok else image
+        detection = detector.detect(frame, w.robot_pose)
+        obstacles = pipeline.update_with_detection(w.time, w.robot_pose, driver.ranges(now=w.time), detection)
+        return Perceived(w.robot_pose, w.encoder_speeds(), ObstacleSet.concat([obstacles, walls]))
+
+    return observe
+
+
+register_perception("sensors", sensors_perception)
