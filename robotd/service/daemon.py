@@ -288,8 +288,10 @@ class Daemon:
         except Exception as exc:
             raise StartupError(f"sim: cannot start the simulated robot: {exc}") from exc
         drivers = self.rig.driver_configs()
-        log.info("sim: scenario %s on %s, ultrasonic %s, camera %s", cfg.sim.scenario, self.rig.can_bus,
-                 drivers.ultrasonic and self.rig.ultrasonic_ports, drivers.camera.source if drivers.camera else "off")
+        interface, channel = self.rig.can_bus
+        log.info("sim: scenario %s; motors on %s:%s, ultrasonic on %s, camera %s", cfg.sim.scenario, interface, channel,
+                 ", ".join(f"{n}={p}" for n, p in self.rig.ultrasonic_ports.items()),
+                 drivers.camera.source if drivers.camera is not None else "off")
         return drivers.motors, drivers.ultrasonic, drivers.camera
 
     async def _open_zenoh(self) -> None:
