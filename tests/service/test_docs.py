@@ -1,4 +1,4 @@
-"""docs/service.md documents every telemetry key, every message field and every config key."""
+"""README.md and docs/service.md document every telemetry key, every message field and every config key."""
 
 from __future__ import annotations
 
@@ -10,7 +10,9 @@ from pydantic import BaseModel
 
 from robotd.service import commands, messages, zenoh_config
 
-DOC = (Path(__file__).resolve().parents[2] / "docs" / "service.md").read_text()
+ROOT = Path(__file__).resolve().parents[2]
+# the reference tables live in the README; the rest in docs/service.md
+DOC = (ROOT / "README.md").read_text() + (ROOT / "docs" / "service.md").read_text()
 
 
 def _models() -> list[type[BaseModel]]:
@@ -52,7 +54,7 @@ def test_every_command_key_is_documented(name: str) -> None:
 @pytest.mark.parametrize("model", _models(), ids=lambda m: m.__name__)
 def test_every_field_is_documented(model: type[BaseModel]) -> None:
     missing = [name for name in model.model_fields if f"| `{name}` |" not in DOC]
-    assert not missing, f"{model.__name__}: fields not in docs/service.md: {missing}"
+    assert not missing, f"{model.__name__}: fields not in README.md or docs/service.md: {missing}"
 
 
 def test_every_event_kind_and_mode_is_documented() -> None:
