@@ -16,7 +16,7 @@ Everything is in one frame (map or odom, REP-105) in metres; angles in radians.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -131,6 +131,16 @@ class ObstacleSet:
         """The set with centres moved to time t [s] (constant velocity)."""
         return ObstacleSet(self.center + self.velocity * t, self.semi_axes, self.exponents, self.yaw, self.velocity)
 
+    @cached_property
+    def quadratic(self) -> np.ndarray:
+        """(K,) True where m = n = 1 (circles and ellipses): D needs squares, not powers."""
+        return (self.exponents[:, 0] == 1.0) & (self.exponents[:, 1] == 1.0)
+
+    @cached_property
+    def rotated(self) -> bool:
+        """Whether any obstacle has a yaw (circles have none)."""
+        return bool(np.any(self.yaw != 0.0))
+
     @property
     def bounding_radius(self) -> FloatArray:
         """(K,) radius of a circle around each obstacle's centre that contains it [m]."""
@@ -173,18 +183,76 @@ def _superquadric_offset_scale(h: FloatArray, e: FloatArray, margin: float, samp
 
 
 def _local_ratios(points: FloatArray, obs: ObstacleSet, times: FloatArray | None):
-    """Points in each obstacle's frame divided by the semi-axes: (..., K, 2), plus cos/sin of yaw."""
+    """Points in each obstacle's frame divided by the semi-axes: (..., K) each, plus cos/sin of yaw."""
     c = obs.center
     if times is not None:
         # points (..., 2), times broadcast to points[..., 0] -> centres (..., K, 2)
-        c = c + obs.velocity * np.asarray(times, dtype=float)[..., None, None]
+        c = c + obs.velocity * times[..., None, None]
     rel = points[..., None, :] - c
-    cos, sin = np.cos(obs.yaw), np.sin(obs.yaw)
-    xl = cos * rel[..., 0] + sin * rel[..., 1]
-    yl = -sin * rel[..., 0] + cos * rel[..., 1]
+    if not obs.rotated:
+        cos, sin = np.ones(len(obs)), np.zeros(len(obs))
+        xl, yl = rel[..., 0], rel[..., 1]
+    else:
+        cos, sin = np.cos(obs.yaw), np.sin(obs.yaw)
+        xl = cos * rel[..., 0] + sin * rel[..., 1]
+        yl = -sin * rel[..., 0] + cos * rel[..., 1]
     u = np.clip(xl / obs.semi_axes[:, 0], -_RATIO_CLIP, _RATIO_CLIP)
     w = np.clip(yl / obs.semi_axes[:, 1], -_RATIO_CLIP, _RATIO_CLIP)
     return u, w, cos, sin
+
+
+def _by_kind(points: FloatArray, obs: ObstacleSet, times: FloatArray | None, fn, axes: tuple[int, ...]):
+    """Evaluate fn separately on the quadratic obstacles (m = n = 1: squares, no powers) and on the
+    others, and put the obstacle columns back in set order. axes: the obstacle axis of each output."""
+    quad = obs.quadratic
+    if quad.all() or not quad.any():
+        return fn(points, obs, times, bool(quad.all()))
+    iq, ig = np.flatnonzero(quad), np.flatnonzero(~quad)
+    a = fn(points, obs.subset(iq), times, True)
+    b = fn(points, obs.subset(ig), times, False)
+    if len(axes) == 1:
+        return _merge_columns(a, b, iq, ig, axes[0])
+    return tuple(_merge_columns(x, y, iq, ig, ax) for x, y, ax in zip(a, b, axes))
+
+
+def _merge_columns(x: FloatArray, y: FloatArray, iq: np.ndarray, ig: np.ndarray, axis: int) -> FloatArray:
+    """Interleave x (columns iq) and y (columns ig) along axis into one array."""
+    shape = list(x.shape)
+    shape[axis] = len(iq) + len(ig)
+    z = np.empty(shape)
+    index: list = [slice(None)] * x.ndim
+    index[axis] = iq
+    z[tuple(index)] = x
+    index[axis] = ig
+    z[tuple(index)] = y
+    return z
+
+
+def _pseudo_distance(points: FloatArray, obs: ObstacleSet, times: FloatArray | None, quadratic: bool) -> FloatArray:
+    u, w, _, _ = _local_ratios(points, obs, times)
+    if quadratic:
+        return u * u + w * w - 1.0
+    return np.abs(u) ** (2.0 * obs.exponents[:, 0]) + np.abs(w) ** (2.0 * obs.exponents[:, 1]) - 1.0
+
+
+def _pseudo_distance_and_gradient(points: FloatArray, obs: ObstacleSet, times: FloatArray | None, quadratic: bool):
+    u, w, cos, sin = _local_ratios(points, obs, times)
+    if quadratic:
+        d = u * u + w * w - 1.0
+        gx = 2.0 * u / obs.semi_axes[:, 0]
+        gy = 2.0 * w / obs.semi_axes[:, 1]
+    else:
+        m2 = 2.0 * obs.exponents[:, 0]
+        n2 = 2.0 * obs.exponents[:, 1]
+        au, aw = np.abs(u), np.abs(w)
+        pu, pw = au ** (m2 - 1.0), aw ** (n2 - 1.0)
+        d = pu * au + pw * aw - 1.0
+        # d|u|^(2m)/dx' = 2m |u|^(2m-1) sign(u) / h1
+        gx = m2 * pu * np.sign(u) / obs.semi_axes[:, 0]
+        gy = n2 * pw * np.sign(w) / obs.semi_axes[:, 1]
+    # back to the world frame: ∇_p = R(yaw) ∇_local
+    grad = np.stack([cos * gx - sin * gy, sin * gx + cos * gy], axis=-1)
+    return d, grad
 
 
 def pseudo_distance(points: ArrayLike, obs: ObstacleSet, times: ArrayLike | None = None) -> FloatArray:
@@ -194,10 +262,8 @@ def pseudo_distance(points: ArrayLike, obs: ObstacleSet, times: ArrayLike | None
     to c + v t for each point's time (moving obstacles along a rollout).
     """
     p = np.asarray(points, dtype=float)
-    u, w, _, _ = _local_ratios(p, obs, None if times is None else np.asarray(times, dtype=float))
-    m2 = 2.0 * obs.exponents[:, 0]
-    n2 = 2.0 * obs.exponents[:, 1]
-    return np.abs(u) ** m2 + np.abs(w) ** n2 - 1.0
+    t = None if times is None else np.asarray(times, dtype=float)
+    return _by_kind(p, obs, t, _pseudo_distance, (-1,))
 
 
 def pseudo_distance_and_gradient(
@@ -205,17 +271,8 @@ def pseudo_distance_and_gradient(
 ) -> tuple[FloatArray, FloatArray]:
     """D (..., K) and its gradient with respect to the point, ∇D (..., K, 2) [1/m]."""
     p = np.asarray(points, dtype=float)
-    u, w, cos, sin = _local_ratios(p, obs, None if times is None else np.asarray(times, dtype=float))
-    m2 = 2.0 * obs.exponents[:, 0]
-    n2 = 2.0 * obs.exponents[:, 1]
-    au, aw = np.abs(u), np.abs(w)
-    d = au**m2 + aw**n2 - 1.0
-    # d|u|^(2m)/dx' = 2m |u|^(2m-1) sign(u) / h1
-    gx = m2 * au ** (m2 - 1.0) * np.sign(u) / obs.semi_axes[:, 0]
-    gy = n2 * aw ** (n2 - 1.0) * np.sign(w) / obs.semi_axes[:, 1]
-    # back to the world frame: ∇_p = R(yaw) ∇_local
-    grad = np.stack([cos * gx - sin * gy, sin * gx + cos * gy], axis=-1)
-    return d, grad
+    t = None if times is None else np.asarray(times, dtype=float)
+    return _by_kind(p, obs, t, _pseudo_distance_and_gradient, (-1, -2))
 
 
 def min_pseudo_distance(points: ArrayLike, obs: ObstacleSet, times: ArrayLike | None = None) -> FloatArray:
@@ -227,10 +284,19 @@ def min_pseudo_distance(points: ArrayLike, obs: ObstacleSet, times: ArrayLike | 
 
 
 def near(obs: ObstacleSet, point: ArrayLike, radius: float, horizon: float = 0.0) -> ObstacleSet:
-    """The obstacles whose bounding circle, anywhere within horizon [s], comes within radius of point."""
+    """The obstacles that come within radius [m] of point within horizon [s].
+
+    Distance is measured to each obstacle's bounding box in its own frame (|x'| <= h1, |y'| <= h2
+    contains the shape), so long walls far away are left out; a moving obstacle's reach grows by
+    its speed times the horizon.
+    """
     if len(obs) == 0:
         return obs
     p = np.asarray(point, dtype=float)[:2]
-    reach = radius + obs.bounding_radius + np.hypot(obs.velocity[:, 0], obs.velocity[:, 1]) * horizon
-    keep = np.hypot(*(obs.center - p).T) <= reach
-    return obs.subset(np.flatnonzero(keep))
+    rel = p - obs.center
+    cos, sin = np.cos(obs.yaw), np.sin(obs.yaw)
+    xl = np.abs(cos * rel[:, 0] + sin * rel[:, 1]) - obs.semi_axes[:, 0]
+    yl = np.abs(-sin * rel[:, 0] + cos * rel[:, 1]) - obs.semi_axes[:, 1]
+    gap = np.hypot(np.maximum(xl, 0.0), np.maximum(yl, 0.0))
+    reach = radius + np.hypot(obs.velocity[:, 0], obs.velocity[:, 1]) * horizon
+    return obs.subset(np.flatnonzero(gap <= reach))

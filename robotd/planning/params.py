@@ -72,7 +72,7 @@ class DWAParams(_Params):
     window_time: float = Field(0.1, gt=0, description="Δt of eq 9: one control period [s]")
     horizon: float = Field(3.0, gt=0, description="rollout length of each candidate [s]")
     rollout_dt: float = Field(0.2, gt=0, description="rollout sampling step [s]")
-    obstacle_range: float = Field(4.0, gt=0, description="obstacles farther than horizon reach + this are ignored [m]")
+    obstacle_range: float = Field(1.0, gt=0, description="obstacles farther than the rollouts can reach + this are ignored [m]")
     w_path: float = Field(10.0, ge=0, description="weight of the distance to the global path")
     w_progress: float = Field(2.0, ge=0, description="weight of the progress along the path / to the goal")
     w_heading: float = Field(0.6, ge=0, description="weight of the heading error to the path tangent")

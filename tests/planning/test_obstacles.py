@@ -111,3 +111,29 @@ def test_near_and_subset():
     assert len(near(obs, [0, 0], 3.0)) == 2
     assert len(near(obs, [0, 0], 3.0, horizon=4.0)) == 3  # the moving one comes within reach
     assert ObstacleSet.concat([obs.subset([0]), obs.subset([2])]).center.tolist() == [[0, 0], [3, 0]]
+
+
+def test_near_measures_to_the_box_so_far_walls_drop_out():
+    wall = ObstacleSet.superquadrics([[15.0, -1.0]], [[15.0, 1.0]], [[10.0, 1.0]])  # the lower border slab
+    assert len(near(wall, [5.0, 1.5], 2.0)) == 1  # 1.5 m above its face
+    assert len(near(wall, [5.0, 4.0], 2.0)) == 0  # 4 m away, though its bounding circle is 15 m wide
+    turned = ObstacleSet.superquadrics([[0.0, 0.0]], [[3.0, 0.2]], [[2.0, 2.0]], np.pi / 2)
+    assert len(near(turned, [0.0, 3.5], 0.6)) == 1 and len(near(turned, [3.5, 0.0], 0.6)) == 0
+
+
+def test_mixed_sets_keep_the_obstacle_order():
+    mixed = ObstacleSet.concat(
+        [
+            ObstacleSet.circles([[0.0, 0.0]], 1.0),
+            ObstacleSet.superquadrics([[3.0, 0.0]], [[1.0, 0.5]], [[2.0, 3.0]], 0.4),
+            ObstacleSet.circles([[0.0, 4.0]], 0.5, velocity=[[1.0, 0.0]]),
+        ]
+    )
+    pts = np.random.default_rng(0).uniform(-2, 5, (7, 3, 2))
+    times = np.linspace(0, 1, 3)[None, :]
+    d, g = pseudo_distance_and_gradient(pts, mixed, times)
+    for k in range(3):
+        dk, gk = pseudo_distance_and_gradient(pts, mixed.subset([k]), times)
+        assert d[..., k] == pytest.approx(dk[..., 0])
+        assert g[..., k, :] == pytest.approx(gk[..., 0, :])
+    assert pseudo_distance(pts, mixed, times) == pytest.approx(d)
