@@ -75,6 +75,7 @@ class Plan:
 def run_all(plan: Plan, progress: bool = True) -> dict[str, Any]:
     t0 = time.perf_counter()
     load_start = os.getloadavg()
+    commit = _git_commit()  # the code that runs is the code at the start
     scenarios = [load_scenario(n) for n in plan.scenarios]
     scenarios += [random_field(1000 + i, density=plan.random_density) for i in range(plan.random_fields)]
     main = run_benchmark(scenarios, PLANNERS, range(plan.seeds), jobs=plan.jobs, progress=progress)
@@ -111,7 +112,7 @@ def run_all(plan: Plan, progress: bool = True) -> dict[str, Any]:
                   "total": time.perf_counter() - t0},
         "load": {"start": list(load_start), "end": list(os.getloadavg())},
         "plan": asdict(plan),
-        "commit": _git_commit(),
+        "commit": commit,
         "date": time.strftime("%Y-%m-%d"),
     }
 
@@ -190,6 +191,21 @@ def targets_section(runs: Sequence[dict[str, Any]]) -> str:
         rows.append(["unreachable goal: timeout or unreachable, no collision", by, _met(not bad)])
         rows.append(["... and no endless spinning", f"largest turn on the spot {spin:.1f} rad", _met(spin < 4 * math.pi)])
     return markdown_table(["target", "measured", ""], rows)
+
+
+def collisions_section(runs: Sequence[dict[str, Any]]) -> str:
+    """Every collision: where, when, and how fast the robot was moving at contact."""
+    rows = []
+    for r in runs:
+        if not r["collision"]:
+            continue
+        last = r["trajectory"][-1] if r.get("trajectory") else [None] * 6
+        speed = "—" if last[4] is None else f"{last[4]:.2f}"
+        where = "—" if last[1] is None else f"({last[1]:.2f}, {last[2]:.2f})"
+        rows.append([r["scenario"], r["planner"], str(r["seed"]), _fmt(r.get("collision_time_s"), 2), where, speed])
+    if not rows:
+        return "No collisions."
+    return markdown_table(["scenario", "planner", "seed", "contact at [s]", "robot at [m]", "robot speed [m/s] (end of that control period)"], rows)
 
 
 def paper_section(runs: Sequence[dict[str, Any]]) -> str:
@@ -371,7 +387,8 @@ def document(result: dict[str, Any], figs: dict[str, Path], docs: Path, command:
     if errors:
         parts += [f"**{len(errors)} runs failed with an exception** (see the raw records): "
                   + "; ".join(sorted({r['error'] for r in errors}))[:800], ""]
-    parts += ["## Our targets", "", targets_section(runs), ""]
+    parts += ["## Our targets", "", targets_section(runs), "", "Collisions (speed 0: the robot stood still and was hit):", "",
+              collisions_section(runs), ""]
     parts += [
         "## The paper's experiments redone (env1-3)",
         "",
