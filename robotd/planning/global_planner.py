@@ -28,6 +28,7 @@ from .obstacles import FloatArray, ObstacleSet, min_pseudo_distance
 from .params import GlobalPlannerParams, RobotParams
 
 Bounds = tuple[tuple[float, float], tuple[float, float]]
+_DETOUR = 1.4
 
 
 @dataclass
@@ -87,7 +88,8 @@ class GlobalPlanner:
         cmap = build_clearance_map(planning, np.array(bounds[0]), np.array(bounds[1]), prm.grid_resolution)
         k = prm.waypoints
         straight = float(np.linalg.norm(goal - start))
-        n_samples = int(np.clip(prm.samples_per_metre * 1.6 * straight, 40, 600))
+        # the curve is sampled for a path up to DETOUR times the straight line
+        n_samples = int(np.clip(prm.samples_per_metre * _DETOUR * straight, 40, 600))
         fixed_head = [start]
         if start_heading is not None and prm.lead > 0:
             ahead = start + prm.lead * np.array([np.cos(start_heading), np.sin(start_heading)])
@@ -96,7 +98,7 @@ class GlobalPlanner:
         basis = pathlib.bspline_basis(k + nh + 1, n_samples)
         # Samples near the start are forgiven when the robot already stands inside the clearance band.
         start_inside = cmap.lookup(start) < 0
-        forgive = np.linspace(0, 1, n_samples) * 1.6 * straight < 0.6 if start_inside else None
+        forgive = np.linspace(0, 1, n_samples) * _DETOUR * straight < 0.6 if start_inside else None
 
         # The fixed end points' share of every curve, then one matrix product for the free points.
         ends = basis[:, :nh] @ np.array(fixed_head) + basis[:, -1:] * goal  # (S, 2)
