@@ -52,11 +52,7 @@ def integrate_arc(pose: ArrayLike, v: ArrayLike, omega: ArrayLike, dt: ArrayLike
     dt = np.asarray(dt, dtype=float)
     th = p[..., 2]
     dth = om * dt
-    small = np.abs(dth) < _SMALL_TURN
-    # sinc-like factors: sin(dθ)/dθ and (1 - cos dθ)/dθ, with their series near 0
-    safe = np.where(small, 1.0, dth)
-    a = np.where(small, 1.0 - dth**2 / 6.0, np.sin(safe) / safe)
-    b = np.where(small, dth / 2.0, (1.0 - np.cos(safe)) / safe)
+    a, b = _chord_factors(dth)
     s = v * dt
     cos, sin = np.cos(th), np.sin(th)
     # rotate the chord (s a, s b) expressed in the start heading frame into the world
@@ -85,16 +81,23 @@ def rollout(pose: ArrayLike, controls: ArrayLike, dt: float, steps: int, hold: i
     th0 = float(pose[2])
     th_start = th0 + np.concatenate([np.zeros((c, 1)), np.cumsum(om * dt, axis=1)[:, :-1]], axis=1)
     dth = om * dt
-    small = np.abs(dth) < _SMALL_TURN
-    safe = np.where(small, 1.0, dth)
-    a = np.where(small, 1.0 - dth**2 / 6.0, np.sin(safe) / safe)
-    b = np.where(small, dth / 2.0, (1.0 - np.cos(safe)) / safe)
+    a, b = _chord_factors(dth)
     sdist = v * dt
     cos, sin = np.cos(th_start), np.sin(th_start)
     x = pose[0] + np.cumsum(sdist * (a * cos - b * sin), axis=1)
     y = pose[1] + np.cumsum(sdist * (a * sin + b * cos), axis=1)
     th = wrap_angle(th_start + dth)
     return np.stack([x, y, th], axis=-1)
+
+
+def _chord_factors(dth: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """sin(dθ)/dθ and (1 - cos dθ)/dθ: the chord of an arc turning by dθ, per metre travelled, in
+    the start heading's frame; their series near dθ = 0, where the quotients lose precision."""
+    small = np.abs(dth) < _SMALL_TURN
+    safe = np.where(small, 1.0, dth)
+    a = np.where(small, 1.0 - dth**2 / 6.0, np.sin(safe) / safe)
+    b = np.where(small, dth / 2.0, (1.0 - np.cos(safe)) / safe)
+    return a, b
 
 
 def body_points(poses: ArrayLike, offsets: ArrayLike) -> FloatArray:
