@@ -101,9 +101,11 @@ class Controller:
             if abs(v_c) < 0.15 and abs(heading_error) > p.align_threshold:
                 self._aligning = True
             if self._aligning and abs(heading_error) > p.align_done:
-                u_ref = twist_to_wheels(0.0, self._turn_rate(heading_error, w_c), p.robot.half_track)
-                diag.reason = "turning onto the path"
-                return self._finish(self._filtered(pose, u_ref, obs.obstacles, diag), t0, "navigating", diag)
+                omega = self._turn_rate(heading_error, w_c)
+                if self.local_planner.admissible(pose, 0.0, omega, obs.obstacles):
+                    u_ref = twist_to_wheels(0.0, omega, p.robot.half_track)
+                    diag.reason = "turning onto the path"
+                    return self._finish(self._filtered(pose, u_ref, obs.obstacles, diag), t0, "navigating", diag)
             self._aligning = False
 
         local = self.local_planner.plan(pose, v_c, w_c, obs.obstacles, target, self.prev_twist, self.rng)

@@ -140,7 +140,8 @@ def evaluate_rollouts(
     hits = np.flatnonzero(~admissible)
     if len(hits):
         brake_poses = rollout(pose, braking_profile(u3[hits, 0, :], robot, dwa, steps), dwa.rollout_dt, steps, hold=1)
-        admissible[hits] = _first_hit(_body_h(brake_poses, offsets, obstacles, times), floor) == steps
+        safe = _first_hit(_body_h(brake_poses, offsets, obstacles, times), floor) == steps
+        admissible[hits] = safe & _stays_clear(brake_poses[:, -1], offsets, obstacles, dwa, floor)
     # clearance: min H over the steps before the first collision
     masked = np.where(np.arange(steps)[None, :] < first[:, None], h, np.inf)
     clearance = np.where(first > 0, masked.min(axis=1), h[:, 0])
@@ -154,6 +155,18 @@ def braking_profile(u0: FloatArray, robot: RobotParams, dwa: DWAParams, steps: i
     v = np.sign(u0[:, :1]) * np.maximum(np.abs(u0[:, :1]) - robot.decel_max * late, 0.0)
     w = np.sign(u0[:, 1:]) * np.maximum(np.abs(u0[:, 1:]) - robot.alpha_max * late, 0.0)
     return np.stack([v, w], axis=-1)
+
+
+def _stays_clear(stopped: FloatArray, offsets: FloatArray, obstacles: ObstacleSet, dwa: DWAParams, floor: float) -> np.ndarray:
+    """(C,) whether robots stopped at these poses stay clear of the moving obstacles from the end
+    of the horizon until stop_horizon (a crossing obstacle may arrive after the rollouts end)."""
+    moving = np.flatnonzero(np.any(obstacles.velocity != 0.0, axis=1))
+    if len(moving) == 0 or dwa.stop_horizon <= dwa.horizon:
+        return np.ones(len(stopped), dtype=bool)
+    times = np.arange(dwa.horizon, dwa.stop_horizon + 1e-9, 0.5)
+    pts = body_points(stopped, offsets)  # (C, B, 2)
+    h = pseudo_distance(pts[:, None], obstacles.subset(moving), times[None, :, None]).min(axis=(-1, -2))
+    return np.all(h >= floor, axis=1)
 
 
 def _body_h(poses: FloatArray, offsets: FloatArray, obstacles: ObstacleSet, times: FloatArray) -> FloatArray:

@@ -84,8 +84,7 @@ class LocalPlanner:
         """Choose (v, ω) for the next period. obstacles: true size; prev: last commanded (v, ω)."""
         robot, dwa = self.robot, self.dwa
         window = dynamic_window(v_c, omega_c, robot, dwa.window_time)
-        reach = robot.v_max * dwa.horizon + robot.circumscribed_radius + dwa.obstacle_range
-        local_obs = near(obstacles, pose, reach, dwa.horizon).inflated(robot.inflation)
+        local_obs = self._local_obstacles(pose, obstacles)
         candidates = sample_window(window, robot, dwa, v_c, omega_c)
         if len(candidates) == 0:  # wheel limits exclude the whole window: take its slowest corner
             candidates = np.array([[window.v_lo, float(np.clip(0.0, window.w_lo, window.w_hi))]])
@@ -106,6 +105,17 @@ class LocalPlanner:
         if self.planner != "classic-dwa" and self.local.refine:
             v, w, score, traj, refined = self._refine(pose, window, local_obs, target, prev, candidates, scores, rng, (v, w, score, traj))
         return LocalPlan(v, w, score, traj, len(candidates), int(ev.admissible.sum()), refined)
+
+    def admissible(self, pose: FloatArray, v: float, omega: float, obstacles: ObstacleSet) -> bool:
+        """Whether holding (v, ω) passes the Va test (eq 10) among these true-size obstacles."""
+        ev = evaluate_rollouts(pose, np.array([[v, omega]]), self._local_obstacles(pose, obstacles), self.robot, self.dwa)
+        return bool(ev.admissible[0])
+
+    def _local_obstacles(self, pose: FloatArray, obstacles: ObstacleSet) -> ObstacleSet:
+        """The obstacles the rollouts can reach (moving ones within the stop horizon), inflated."""
+        robot, dwa = self.robot, self.dwa
+        reach = robot.v_max * dwa.horizon + robot.circumscribed_radius + dwa.obstacle_range
+        return near(obstacles, pose, reach, max(dwa.horizon, dwa.stop_horizon)).inflated(robot.inflation)
 
     # ------------------------------------------------------------------ the paper's objective
     def _score_paper(

@@ -72,6 +72,9 @@ class DWAParams(_Params):
     window_time: float = Field(0.1, gt=0, description="Δt of eq 9: one control period [s]")
     horizon: float = Field(3.0, gt=0, description="rollout length of each candidate [s]")
     rollout_dt: float = Field(0.25, gt=0, description="rollout sampling step [s]")
+    stop_horizon: float = Field(
+        8.0, gt=0, description="a robot that brakes must stay clear of moving obstacles this long [s]"
+    )
     obstacle_range: float = Field(1.0, gt=0, description="obstacles farther than the rollouts can reach + this are ignored [m]")
     w_path: float = Field(10.0, ge=0, description="weight of the distance to the global path")
     w_progress: float = Field(2.0, ge=0, description="weight of the progress along the path / to the goal")

@@ -83,3 +83,19 @@ def test_inside_the_margin_only_deeper_counts():
     assert ev.h0 < 0
     assert ev.t_collision[0] == np.inf
     assert ev.admissible.all()
+
+
+def test_braking_must_stay_clear_after_the_horizon_too():
+    # a crossing obstacle 6 m to the left coming at 0.5 m/s arrives after a 3 s horizon: stopping
+    # here is not admissible although the 3 s rollouts are clear; with a short stop horizon it is
+    obs = ObstacleSet.circles([[0.0, 6.0]], 0.3, velocity=[[0.0, -0.5]]).inflated(ROBOT.inflation)
+    held_hits = np.array([[0.0, 0.0]])
+    long = DWAParams(horizon=3.0, stop_horizon=14.0)
+    ev = evaluate_rollouts([0.0, 0.0, 0.0], held_hits, obs, ROBOT, long)
+    assert ev.t_collision[0] == np.inf  # within 3 s nothing happens, so holding still is fine
+    # a candidate that collides within the horizon is judged by its braking manoeuvre
+    wall = ObstacleSet.circles([[1.5, 0.0]], 0.3).inflated(ROBOT.inflation)
+    both = ObstacleSet.concat([obs, wall])
+    fast = np.array([[0.3, 0.0]])
+    assert not evaluate_rollouts([0.0, 0.0, 0.0], fast, both, ROBOT, long).admissible[0]
+    assert evaluate_rollouts([0.0, 0.0, 0.0], fast, both, ROBOT, DWAParams(horizon=3.0, stop_horizon=3.0)).admissible[0]
