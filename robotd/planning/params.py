@@ -94,9 +94,9 @@ class DWAParams(_Params):
 class ClassicDWAParams(_Params):
     """Textbook DWA objective (Fox, Burgard, Thrun 1997): heading + clearance + velocity."""
 
-    w_heading: float = Field(0.8, ge=0)
-    w_clearance: float = Field(0.2, ge=0)
-    w_velocity: float = Field(0.1, ge=0)
+    w_heading: float = Field(0.4, ge=0)
+    w_clearance: float = Field(0.3, ge=0)
+    w_velocity: float = Field(0.3, ge=0)
     clearance_cap: float = Field(2.0, gt=0, description="metric clearance above this scores as this [m]")
 
 

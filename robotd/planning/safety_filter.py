@@ -6,7 +6,7 @@ speeds u = (v_L, v_R):
 
     minimise   |u - (u_ref + w_escape u_esc)|²
     subject to wheel speed and acceleration limits, v >= v_min,
-               ∇D_jk(p_j)ᵀ (ṗ_j(u) - v_k) >= -γ D_jk(p_j)     for the nearest (point, obstacle) pairs
+               ∇D_jk(p_j)ᵀ (ṗ_j(u) - v_k) >= -γ max(D_jk(p_j), 0)   for the nearest (point, obstacle) pairs
 
 where p_j are the centres of the body's covering circles, ṗ_j(u) = L_j(θ) M u with
 L_j = [[cos θ, -x_j sin θ], [sin θ, x_j cos θ]] and M the wheel Jacobian, v_k the obstacle's
@@ -144,7 +144,9 @@ class SafetyFilter:
             flat = np.argsort(d, axis=None)[: prm.max_constraints]
             j, k = np.unravel_index(flat, d.shape)
             rows = np.einsum("ni,nij->nj", g[j, k], LM[j])
-            rhs = -prm.gamma * d[j, k] + np.einsum("ni,ni->n", g[j, k], obstacles.velocity[k])
+            # inside the margin already (D < 0): only forbid going deeper, so that standing still
+            # stays feasible and the robot can work its way out
+            rhs = -prm.gamma * np.maximum(d[j, k], 0.0) + np.einsum("ni,ni->n", g[j, k], obstacles.velocity[k])
             n_active = len(flat)
             A[3 : 3 + n_active] = rows
             lo[3 : 3 + n_active] = rhs

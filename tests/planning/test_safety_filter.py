@@ -121,3 +121,16 @@ def test_one_step_prediction_keeps_positive_pseudo_distance_positive(s, sx, sy):
     vel = np.stack([v * math.cos(yaw) - off * w * math.sin(yaw), v * math.sin(yaw) + off * w * math.cos(yaw)], axis=1)
     d_next = pseudo_distance(pts + vel * PERIOD, obs)[:, 0]
     assert np.all(d_next > 0)
+
+
+def test_inside_the_margin_standing_still_stays_feasible_and_backing_out_is_allowed():
+    # the front circle already inside the inflated obstacle (D < 0), the robot at rest
+    obs = ObstacleSet.circles([[0.7, 0.0]], 0.3).inflated(ROBOT.inflation)
+    f = make_filter()
+    hold = f.filter([0, 0, 0], [0.0, 0.0], [0.0, 0.0], obs)
+    assert hold.h < 0 and hold.status != "braking" and hold.u == pytest.approx([0, 0], abs=1e-5)
+    # driving on into it is refused, turning away is not
+    on = f.filter([0, 0, 0], [0.3, 0.3], [0.0, 0.0], obs)
+    assert wheels_to_twist(on.u, ROBOT.half_track)[0] <= 1e-5
+    turn = f.filter([0, 0, 0], [-0.1, 0.1], [0.0, 0.0], obs)
+    assert turn.status != "braking"
