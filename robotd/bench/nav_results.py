@@ -22,6 +22,7 @@ import platform
 import subprocess
 import sys
 import time
+from collections import Counter
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
@@ -32,7 +33,7 @@ from firmware_sim.world import load_scenario
 from firmware_sim.world.random_field import random_field, resolve_scenario
 from firmware_sim.world.reference_path import reference_path
 
-from . import nav_figures, nav_report
+from . import nav_figures, nav_report, perception_accuracy
 from .nav import _clean, run_benchmark, safe_name
 from .nav_episode import PLANNERS
 from .nav_mpa_study import plan_once, run_study, summarise
@@ -62,12 +63,16 @@ class Plan:
     table3_seeds: int = 1
     jobs: int = field(default_factory=lambda: os.cpu_count() or 1)
     scenarios: Sequence[str] = PAPER_ENVS + OTHER_SCENARIOS
+    sensor_scenarios: Sequence[str] = PAPER_ENVS + ("moving_crossing",)
+    sensor_seeds: int = 2
+    accuracy_seeds: int = 2
 
     @staticmethod
     def quick(jobs: int) -> "Plan":
         return Plan(
             seeds=1, random_fields=1, mpa_runs=4, table2_iterations=(10, 60), table2_seeds=1,
             table3_iterations=(20,), table3_seeds=1, jobs=jobs, scenarios=("env1", "u_trap", "unreachable"),
+            sensor_scenarios=("env1",), sensor_seeds=1, accuracy_seeds=1,
         )
 
 
@@ -103,13 +108,23 @@ def run_all(plan: Plan, progress: bool = True) -> dict[str, Any]:
     study_scenarios = [load_scenario(n) for n in ("u_trap", "u_trap_deep", "env3")]
     study = run_study(study_scenarios, range(plan.mpa_runs), jobs=plan.jobs)
     t_study = time.perf_counter() - t3
+
+    t4 = time.perf_counter()
+    sensors = run_benchmark(
+        [load_scenario(n) for n in plan.sensor_scenarios], ["dwa-impa"], range(plan.sensor_seeds),
+        perception="sensors", jobs=plan.jobs, progress=progress, record_trajectory=False,
+    )
+    accuracy = perception_accuracy.summarise(perception_accuracy.run(shapes=("circle",), seeds=plan.accuracy_seeds))
+    t_sensors = time.perf_counter() - t4
     return {
         "main": main,
         "table2": table2,
         "table3": table3,
         "study": study,
+        "sensors": sensors["runs"],
+        "accuracy": accuracy,
         "walls": {"closed loop": t_main, "table 2": t_table2, "table 3": t_table3, "MPA study": t_study,
-                  "total": time.perf_counter() - t0},
+                  "sensors": t_sensors, "total": time.perf_counter() - t0},
         "load": {"start": list(load_start), "end": list(os.getloadavg())},
         "plan": asdict(plan),
         "commit": commit,
@@ -283,6 +298,37 @@ def other_section(runs: Sequence[dict[str, Any]]) -> str:
     return markdown_table(nav_report.SUMMARY_COLUMNS, nav_report.summary_rows(rnd))
 
 
+def sensors_section(sensor_runs: Sequence[dict[str, Any]], ideal_runs: Sequence[dict[str, Any]]) -> str:
+    """Closed loop with the simulated sensors next to the same scenarios with ideal perception."""
+    rows = []
+    for name in sorted({r["scenario"] for r in sensor_runs}):
+        for mode, pool in (("sensors", sensor_runs), ("ideal", ideal_runs)):
+            rs = [r for r in pool if r["scenario"] == name and r["planner"] == "dwa-impa" and r["status"] != "error"]
+            if not rs:
+                continue
+            reached = [r for r in rs if r["status"] == "reached"]
+            statuses = ", ".join(f"{k} {v}" for k, v in sorted(Counter(r["status"] for r in rs).items()))
+            clear = _vals(rs, "min_clearance_m")
+            rows.append([
+                name, mode, f"{len(reached)}/{len(rs)}", str(sum(r["collision"] for r in rs)), statuses,
+                mean_std(reached, "time_to_goal_s", 1), mean_std(reached, "path_length_m"),
+                _fmt(float(clear.min()) if clear.size else None, 3), mean_std(rs, "step_ms_p50", 1),
+            ])
+    return markdown_table(
+        ["scenario", "perception", "reached", "collisions", "outcomes", "time to goal [s]", "path [m]",
+         "min clearance [m]", "step p50 [ms]"], rows)
+
+
+def accuracy_section(rows: Sequence[dict[str, Any]]) -> str:
+    near = [r for r in rows if r["range_m"] <= 4.0 and not math.isnan(r["centre_err_mean_m"])]
+    worst = max((r["centre_err_mean_m"] for r in near), default=math.nan)
+    worst95 = max((r["centre_err_p95_m"] for r in near), default=math.nan)
+    verdict = (f"Target: centre error <= 0.1 m within 4 m. Measured within 4 m: the worst range's mean "
+               f"centre error is {worst:.3f} m and its p95 {worst95:.3f} m ({_met(worst95 <= 0.1)} for p95, "
+               f"{_met(worst <= 0.1)} for the mean).")
+    return verdict + "\n\n" + perception_accuracy.markdown(rows)
+
+
 def figures(result: dict[str, Any], fig_dir: Path) -> dict[str, Path]:
     main = result["main"]
     runs = [r for r in main["runs"] if r["status"] != "error"]
@@ -434,6 +480,25 @@ def document(result: dict[str, Any], figs: dict[str, Path], docs: Path, command:
         if key in figs:
             parts += [f"![MPA convergence]({rel(figs[key])})", ""]
     parts += ["## Other scenarios", "", other_section(runs), ""]
+    if result.get("sensors"):
+        parts += [
+            "## Perception: simulated sensors vs ideal",
+            "",
+            "`--perception sensors`: the four ultrasonic twins' A02YYUW bytes go through the driver's parser, "
+            "the camera twin's frames through a JPEG round trip and the camera perception (floor "
+            "segmentation, inverse perspective mapping, circle fitting), and the fusion pipeline (tracker) "
+            "builds the obstacles; the pose is the true pose. Same controller (dwa-impa). Target: zero "
+            f"collisions in sensors mode on env1-3. {plan.sensor_seeds} seeds per scenario.",
+            "",
+            sensors_section(result["sensors"], runs),
+            "",
+            "Camera obstacle accuracy by range (cylinders of radius 0.2-0.5 m at five bearings, rendered by "
+            "the twin, JPEG quality 85, 320 x 240; `python -m robotd.bench.perception_accuracy` gives the "
+            "full table with square prisms):",
+            "",
+            accuracy_section(result["accuracy"]),
+            "",
+        ]
     for name in OTHER_SCENARIOS:
         if name in figs:
             parts += [f"![{name}]({rel(figs[name])})", ""]
