@@ -56,6 +56,8 @@ class Controller:
         self._last_request_t = -math.inf
         self._plan_invalid = False
         self.failures = 0
+        self._failing_since = 0.0
+        self._now = 0.0
         self.unreachable_reason = ""
         self.u_prev = np.zeros(2)
         self.prev_twist = (0.0, 0.0)
@@ -77,6 +79,7 @@ class Controller:
             return self._finish(self._brake_command(diag, f"non-finite input: {bad}"), t0, "braking", diag)
 
         pose = np.asarray(obs.pose, dtype=float)
+        self._now = float(obs.t)
         v_c, w_c = (float(x) for x in wheels_to_twist(obs.wheel_speeds, p.robot.half_track))
         self._set_goal(obs.goal)
 
@@ -204,6 +207,8 @@ class Controller:
 
     def _replan_reason(self, t: float, pose: FloatArray, static: ObstacleSet) -> str:
         gp = self.params.global_planner
+        if self.failures and t - self._last_request_t < gp.retry_period:
+            return ""  # the last plan failed: give the world a moment before trying again
         if self.plan is None:
             return "no plan" if t - self._last_request_t >= self.params.control_period * 0.5 else ""
         if self._plan_invalid or not self._remaining_path_free(static):
@@ -238,16 +243,21 @@ class Controller:
             self._plan_invalid = False
             self.failures = 0
             return
-        if plan.reason.startswith("goal"):
+        if plan.reason.startswith("goal outside"):
             self.unreachable_reason = plan.reason
             return
+        # a goal inside an obstacle may be a passing obstacle or a false detection: retried like any failure
         self._register_failure(plan.reason)
 
     def _register_failure(self, reason: str) -> None:
+        gp = self.params.global_planner
         self.failures += 1
+        if self.failures == 1:
+            self._failing_since = self._now
         still_usable = self.plan is not None and not self._plan_invalid
-        if self.failures >= self.params.global_planner.max_failures and not still_usable:
-            self.unreachable_reason = f"{reason} ({self.failures} attempts)"
+        failing_for = self._now - self._failing_since
+        if self.failures >= gp.max_failures and failing_for >= gp.unreachable_after and not still_usable:
+            self.unreachable_reason = f"{reason} ({self.failures} attempts in {failing_for:.0f} s)"
 
     # ------------------------------------------------------------------ local targets
     def _path_target(self, pose: FloatArray, dist_goal: float) -> PathTarget:

@@ -70,11 +70,33 @@ def test_non_finite_input_brakes_and_names_it(field):
     assert np.all(np.isfinite(cmd.wheel_speeds))
 
 
-def test_goal_inside_an_obstacle_is_unreachable():
+def test_goal_inside_an_obstacle_becomes_unreachable_after_retries():
     ctl = Controller()
-    cmd = ctl.step(Observation(0.0, np.array([1.0, 1.0, 0.0]), np.zeros(2), ObstacleSet.circles([[10, 10]], 1.0), Goal(10.0, 10.2)))
+    gp = ctl.params.global_planner
+    obstacle = ObstacleSet.circles([[10, 10]], 1.0)
+    t, cmd = 0.0, None
+    while t < 20.0:
+        cmd = ctl.step(Observation(t, np.array([1.0, 1.0, 0.0]), np.zeros(2), obstacle, Goal(10.0, 10.2)))
+        if cmd.status == "unreachable":
+            break
+        assert cmd.wheel_speeds == pytest.approx([0, 0])  # held still while retrying
+        t += 0.1
     assert cmd.status == "unreachable" and "goal inside" in cmd.diagnostics.reason
-    assert cmd.wheel_speeds == pytest.approx([0, 0])
+    # not at the first failure: retried every retry_period until both limits are passed
+    assert t >= gp.unreachable_after and ctl.failures >= gp.max_failures
+    assert t < gp.unreachable_after + gp.max_failures * gp.retry_period + 1.0
+
+
+def test_a_false_obstacle_on_the_goal_that_goes_away_is_not_fatal():
+    ctl = Controller(ControllerParams(workspace=(0, 0, 12, 6)))
+    ghost = ObstacleSet.circles([[11.0, 3.0]], 0.3)
+    pose = np.array([1.0, 3.0, 0.0])
+    for k in range(20):  # 2 s of a detection sitting on the goal
+        cmd = ctl.step(Observation(0.1 * k, pose, np.zeros(2), ghost, Goal(11.0, 3.0)))
+    assert cmd.status == "navigating" and ctl.failures > 0
+    for k in range(20, 40):
+        cmd = ctl.step(Observation(0.1 * k, pose, np.zeros(2), ObstacleSet.empty(), Goal(11.0, 3.0)))
+    assert cmd.status == "navigating" and ctl.failures == 0 and len(ctl.global_path) > 2
 
 
 def test_final_yaw_is_reached():
