@@ -193,6 +193,7 @@ class Controller:
                 goal_id=self._goal_id,
                 start_heading=float(pose[2]) if abs(self.prev_twist[0]) > 0.05 else None,
                 reason=reason,
+                runs=gp.first_plan_runs if self.plan is None else 1,
             )
             self._last_request_t = obs.t
             if self.runner.submit(self.global_planner, request):

@@ -64,11 +64,14 @@ class GlobalPlanner:
         rng: np.random.Generator,
         warm_start: GlobalPlan | None = None,
         start_heading: float | None = None,
+        runs: int = 1,
     ) -> GlobalPlan:
         """Plan from start (2,) to goal (2,) among true-size obstacles inside bounds ((xmin, ymin), (xmax, ymax)).
 
         start_heading [rad]: for a robot already moving, the curve's second control point is fixed
         `lead` metres ahead along it, so the new path leaves the way the robot is going.
+        runs: independent MPA runs whose best is kept (the first one warm-started); then up to
+        `restarts` more while no run is collision-free; all within `time_budget`.
         """
         t0 = time.perf_counter()
         prm, robot = self.params, self.robot
@@ -125,9 +128,11 @@ class GlobalPlanner:
         best = None
         history: list[float] = []
         iterations = evaluations = 0
-        for attempt in range(1 + prm.restarts):
+        for attempt in range(max(1, runs) + prm.restarts):
             remaining = prm.time_budget - (time.perf_counter() - t0)
             if attempt > 0 and remaining <= 0:
+                break
+            if attempt >= max(1, runs) and best is not None and _collision_free(curves(best.best_x[None])[0], exact):
                 break
             res = minimize(
                 fitness,
@@ -147,9 +152,6 @@ class GlobalPlanner:
             evaluations += res.evaluations
             if best is None or res.best_f < best.best_f:
                 best = res
-            curve = curves(best.best_x[None])[0]
-            if min_pseudo_distance(curve, exact).min(initial=np.inf) >= 0 or len(exact) == 0:
-                break
 
         assert best is not None
         curve = curves(best.best_x[None])[0]
@@ -184,6 +186,10 @@ class GlobalPlanner:
             wall_s=time.perf_counter() - t0,
             reason=reason,
         )
+
+
+def _collision_free(curve: FloatArray, exact: ObstacleSet) -> bool:
+    return len(exact) == 0 or bool(min_pseudo_distance(curve, exact).min() >= 0)
 
 
 def _path_cost(

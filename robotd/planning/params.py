@@ -116,6 +116,9 @@ class GlobalPlannerParams(_Params):
     waypoints: int = Field(5, ge=1, le=20, description="free control points between start and goal")
     mpa: MPAParams = MPAParams(population=50, iterations=60)
     restarts: int = Field(2, ge=0, description="extra cold MPA runs when the warm run is not collision-free")
+    first_plan_runs: int = Field(
+        3, ge=1, description="independent MPA runs for a new goal's first plan (the robot waits for it anyway)"
+    )
     samples_per_metre: float = Field(3.0, gt=0, description="curve samples per metre of straight-line distance in the fitness")
     grid_resolution: float = Field(0.1, gt=0, description="cell of the H raster used in the fitness [m]")
     clearance: float = Field(0.0, ge=0, description="extra hard inflation for the global path beyond the body circles [m] (the proximity penalty keeps it off obstacles softly)")

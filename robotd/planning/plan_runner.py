@@ -28,6 +28,7 @@ class PlanRequest:
     goal_id: int
     start_heading: float | None = None
     reason: str = ""
+    runs: int = 1
 
 
 @dataclass(frozen=True)
@@ -60,6 +61,7 @@ def _run(planner: GlobalPlanner, request: PlanRequest) -> PlanResult:
         np.random.default_rng(request.seed),
         warm_start=request.warm_start,
         start_heading=request.start_heading,
+        runs=request.runs,
     )
     return PlanResult(request, plan)
 
