@@ -15,13 +15,19 @@ several write-ups:
 - FADs (eq 20): with probability FADs, X += CF (LB + R (UB - LB)) ⊙ U with U = rand < FADs; else
   X += (FADs (1 - r) + r) (X[perm1] - X[perm2]).
 
-`improved` replaces the eq 17 update, in the first third of the iterations, by the
-information-sharing update of eq 22 for every individual except one chosen at random and the worst
-one, which keep eq 17:
+`improved` adds the information-sharing update of eq 22 in the first third of the iterations: after
+the eq 17 update has been evaluated and remembered, every individual except one chosen at random and
+the worst one moves by
 
     X_i = P_i + f_r R ⊙ (P_m - P_n)              for the first half,
     X_i = P_i + f_r R ⊙ (E - P_i + P_m - P_n)    for the second half,  m ≠ n ≠ i,
-    f_r = 0.5 (sin(2π 0.25 t) t/T + 1).
+    f_r = 0.5 (sin(2π 0.25 t) t/T + 1),
+
+and the result is evaluated and remembered in turn (so the first third costs three population
+evaluations per iteration instead of two; `MPAResult.evaluations` counts them). Read as a
+replacement of eq 17 instead, the variant converges far worse on the standard test functions
+(30-D sphere ~2e-4 instead of ~1e-22), contrary to what the paper reports; as an added step it
+converges faster than the original (sphere ~1e-26, Rastrigin 0, Ackley ~4e-14).
 
 f_r is implemented as printed. With integer t, sin(2π 0.25 t) = sin(π t / 2) only takes 0, 1, 0, -1,
 so f_r cycles through 0.5, 0.5 (1 + t/T), 0.5, 0.5 (1 - t/T).
@@ -154,8 +160,10 @@ def minimize(
 
         if t < iterations / 3:
             new = prey + p * r * (rb * (elite - rb * prey))  # eq 17
-            if variant == "improved":
-                new = _share_information(prey, fit, elite, t, iterations, new, rng, first_half)
+            if variant == "improved":  # eq 22 as an added step, on what the marine memory kept
+                prey, fit = detect_and_remember(new)
+                elite = np.broadcast_to(best_x, (n, dim))
+                new = _share_information(prey, fit, elite, t, iterations, rng, first_half)
         elif iterations / 3 < t < 2 * iterations / 3:  # eq 18
             levy_self = prey + p * r * (rl * (elite - rl * prey))
             brown_elite = elite + p * cf * (rb * (rb * elite - prey))
@@ -199,11 +207,10 @@ def _share_information(
     elite: NDArray[np.float64],
     t: int,
     iterations: int,
-    standard: NDArray[np.float64],
     rng: np.random.Generator,
     first_half: NDArray[np.bool_],
 ) -> NDArray[np.float64]:
-    """Eq 22 for every individual but a random one and the worst; those keep `standard` (eq 17)."""
+    """Eq 22 for every individual but a random one and the worst, which stay where they are."""
     n, dim = prey.shape
     # m, n distinct and both different from i: draw offsets so that m = i + a, n = i + a + b (mod n)
     idx = np.arange(n)
@@ -215,7 +222,7 @@ def _share_information(
     fr = sharing_factor(t, iterations)
     r = rng.random((n, dim))
     shared = np.where(first_half[:, None], prey + fr * r * diff, prey + fr * r * (elite - prey + diff))
-    keep_standard = np.zeros(n, dtype=bool)
-    keep_standard[int(np.argmax(fit))] = True
-    keep_standard[int(rng.integers(n))] = True
-    return np.where(keep_standard[:, None], standard, shared)
+    keep = np.zeros(n, dtype=bool)
+    keep[int(np.argmax(fit))] = True
+    keep[int(rng.integers(n))] = True
+    return np.where(keep[:, None], prey, shared)

@@ -38,7 +38,8 @@ def test_escapes_the_u_trap(variant):
     assert plan.path[0] == pytest.approx([2, 15]) and plan.path[-1] == pytest.approx([28, 15])
     # around the trap's arms (y in [11.7, 18.3]) costs at least the detour over an arm's end
     assert 27.0 < plan.length < 40.0
-    assert len(plan.history) == plan.iterations and plan.evaluations == 2 * 50 * plan.iterations
+    extra = 0 if variant == "original" else 50 * 20  # eq 22's added evaluation, t = 0..19 of 60
+    assert len(plan.history) == plan.iterations and plan.evaluations == 2 * 50 * plan.iterations + extra
 
 
 def test_free_field_gives_a_straight_path():

@@ -49,7 +49,7 @@ def test_two_evaluations_per_iteration_and_monotone_history():
         calls.append(x.shape)
         return sphere(x)
 
-    res = minimize(f, -np.ones(4), np.ones(4), population=10, iterations=30, rng=np.random.default_rng(0))
+    res = minimize(f, -np.ones(4), np.ones(4), population=10, iterations=30, variant="original", rng=np.random.default_rng(0))
     assert len(calls) == 60 and all(c == (10, 4) for c in calls)
     assert res.evaluations == 600
     assert len(res.history) == 30
@@ -113,19 +113,37 @@ def test_information_sharing_update_eq22():
     prey = rng.normal(size=(n, d))
     fit = np.arange(n, dtype=float)  # individual 7 is the worst
     elite = np.broadcast_to(prey[0], (n, d))
-    standard = np.full((n, d), 99.0)
     first_half = np.arange(n) < n // 2
-    out = mpa._share_information(prey, fit, elite, 1, 10, standard, rng, first_half)
-    kept = np.all(out == 99.0, axis=1)
-    assert kept[7]  # the worst keeps the standard update
-    assert 1 <= kept.sum() <= 2  # plus one random individual
+    out = mpa._share_information(prey, fit, elite, 1, 10, rng, first_half)
+    kept = np.all(out == prey, axis=1)
+    assert kept[7]  # the worst stays
+    assert 1 <= kept.sum() <= 2  # and one random individual
     # every other row moved by f_r R (P_m - P_n) (+ E - P_i for the second half), |R| <= 1
     fr = sharing_factor(1, 10)
+    spread = np.abs(prey[:, None, :] - prey[None, :, :]).max(axis=(0, 1))
     for i in np.flatnonzero(~kept):
         step = out[i] - prey[i]
-        spread = np.abs(prey[:, None, :] - prey[None, :, :]).max(axis=(0, 1))
         bound = fr * (spread + (0 if first_half[i] else np.abs(elite[i] - prey[i])))
         assert np.all(np.abs(step) <= bound + 1e-12)
+        assert np.any(step != 0)
+
+
+def test_improved_adds_one_evaluation_per_iteration_in_the_first_third():
+    calls = []
+
+    def f(x):
+        calls.append(1)
+        return sphere(x)
+
+    res = minimize(f, -np.ones(3), np.ones(3), population=6, iterations=12, variant="improved", rng=np.random.default_rng(0))
+    assert len(calls) == 2 * 12 + 4  # t = 0..3 are below T/3 = 4
+    assert res.evaluations == 6 * len(calls)
+
+
+@pytest.mark.parametrize("f, bound, limit", [(sphere, 100.0, 1e-22), (rastrigin, 5.12, 1e-8), (ackley, 32.0, 1e-12)],
+                         ids=["sphere", "rastrigin", "ackley"])
+def test_improved_converges_further_than_the_reference_range(f, bound, limit):
+    assert np.mean(reference_run(f, bound, variant="improved")) < limit
 
 
 def test_improved_variant_runs_and_converges():
