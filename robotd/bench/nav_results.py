@@ -32,6 +32,7 @@ import numpy as np
 from firmware_sim.world import load_scenario
 from firmware_sim.world.random_field import random_field, resolve_scenario
 from firmware_sim.world.reference_path import reference_path
+from robotd.planning.params import GlobalPlannerParams
 
 from . import nav_figures, nav_report, perception_accuracy
 from .nav import _clean, run_benchmark, safe_name
@@ -463,12 +464,14 @@ def document(result: dict[str, Any], figs: dict[str, Path], docs: Path, command:
               table2_section(result["table2"]), ""]
     parts += ["### Table 3 redone: smoothness vs MPA iterations", "",
               f"Closed loop, dwa-impa, env1-3, {plan.table3_seeds} seed(s) each, the global planner's MPA iteration count "
-              "set to the row's value (the controller's default is 60).", "", table3_section(result["table3"]), ""]
+              f"set to the row's value (the controller's default is {GlobalPlannerParams().mpa.iterations}).", "", table3_section(result["table3"]), ""]
     parts += [
         "## Improved vs original MPA (global planner)",
         "",
-        f"{plan.mpa_runs} cold plans per variant and scenario, each a full run of 60 iterations x 50 "
-        "individuals (the controller's settings, no restarts, no wall-clock cut). Escape = the plan is "
+        f"{plan.mpa_runs} cold plans per variant and scenario, each a full run of "
+        f"{GlobalPlannerParams().mpa.iterations} iterations x {GlobalPlannerParams().mpa.population} "
+        "individuals (the controller's settings, no restarts, no wall-clock cut; the improved variant "
+        "spends one more population evaluation per iteration in the first third). Escape = the plan is "
         "collision-free (it goes around the U instead of into its pocket). Iterations to converge = the "
         "first iteration within 1 % of the run's final best fitness. Paper: 48 -> 32 iterations, U-trap "
         "escape 33 % -> 92 %, paths 7.5 % shorter (50 runs).",

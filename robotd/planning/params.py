@@ -114,7 +114,7 @@ class GlobalPlannerParams(_Params):
     """Waypoint path optimised by MPA (the improved one by default)."""
 
     waypoints: int = Field(5, ge=1, le=20, description="free control points between start and goal")
-    mpa: MPAParams = MPAParams(population=50, iterations=60)
+    mpa: MPAParams = MPAParams(population=50, iterations=50)
     restarts: int = Field(2, ge=0, description="extra cold MPA runs when the warm run is not collision-free")
     first_plan_runs: int = Field(
         3, ge=1, description="independent MPA runs for a new goal's first plan (the robot waits for it anyway)"
