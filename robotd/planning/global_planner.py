@@ -144,7 +144,9 @@ class GlobalPlanner:
                 fads=prm.mpa.fads,
                 p=prm.mpa.p,
                 rng=rng,
-                initial=np.array(seeds) if attempt == 0 else None,
+                initial=np.concatenate(
+                    [np.array(seeds if attempt == 0 else seeds[-1:]), _via_seeds(fixed_head[-1], goal, lo, hi, k, prm.mpa.population // 2, rng)]
+                ),
                 time_budget=max(remaining, 1e-3),
             )
             history.extend(res.history)
@@ -186,6 +188,26 @@ class GlobalPlanner:
             wall_s=time.perf_counter() - t0,
             reason=reason,
         )
+
+
+def _via_seeds(a: FloatArray, goal: FloatArray, lo: FloatArray, hi: FloatArray, k: int, m: int, rng: np.random.Generator) -> FloatArray:
+    """(m, 2k) initial individuals: k control points spread evenly along a -> v1 [-> v2] -> goal for
+    random via points in the box (half the seeds with one, half with two). Unlike uniformly random
+    control points (eq 16), which draw wild curves that cross most obstacles, these are plausible
+    detours of many different shapes, around the ends of long walls too."""
+    vias = lo + rng.random((m, 2, 2)) * (hi - lo)
+    one = np.arange(m) < m // 2
+    vias[one, 1] = vias[one, 0]  # a repeated via point is a one-via polyline
+    poly = np.concatenate([np.broadcast_to(a, (m, 1, 2)), vias, np.broadcast_to(goal, (m, 1, 2))], axis=1)  # (m, 4, 2)
+    seg = np.linalg.norm(np.diff(poly, axis=1), axis=-1)  # (m, 3)
+    cum = np.concatenate([np.zeros((m, 1)), np.cumsum(seg, axis=1)], axis=1)  # (m, 4)
+    d = cum[:, -1:] * (np.arange(1, k + 1) / (k + 1))  # (m, k)
+    idx = np.clip((d[:, :, None] >= cum[:, None, 1:-1]).sum(axis=2), 0, 2)  # segment of each point
+    rows = np.arange(m)[:, None]
+    start, end = poly[rows, idx], poly[rows, idx + 1]
+    u = (d - cum[rows, idx]) / np.maximum(seg[rows, idx], 1e-9)
+    pts = start + u[..., None] * (end - start)
+    return np.clip(pts, lo, hi).reshape(m, 2 * k)
 
 
 def _collision_free(curve: FloatArray, exact: ObstacleSet) -> bool:

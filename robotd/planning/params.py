@@ -134,7 +134,9 @@ class GlobalPlannerParams(_Params):
     replan_period: float = Field(5.0, gt=0, description="re-plan at least this often while navigating [s]")
     replan_deviation: float = Field(0.6, gt=0, description="re-plan when the robot is this far from the path [m]")
     max_failures: int = Field(4, ge=1, description="consecutive failed plans before the goal is declared unreachable")
-    unreachable_after: float = Field(5.0, ge=0, description="... and failing for at least this long [s]")
+    unreachable_after: float = Field(
+        15.0, ge=0, description="... and failing for at least this long [s] (each retry is a fresh random search)"
+    )
     retry_period: float = Field(1.0, gt=0, description="wait after a failed plan before the next attempt [s]")
 
 
