@@ -115,7 +115,10 @@ class Controller:
         diag.dwa_candidates, diag.dwa_admissible, diag.best_score = local.candidates, local.admissible, local.score
         diag.local_trajectory = local.trajectory
         diag.extra["refined"] = local.refined
-        u_ref = twist_to_wheels(local.v, local.omega, p.robot.half_track)
+        omega = local.omega
+        if p.planner != "classic-dwa" and not local.evasive:
+            omega = self._track(pose, local.v, local.omega, w_c)
+        u_ref = twist_to_wheels(local.v, omega, p.robot.half_track)
         if local.evasive:
             diag.reason = "no admissible command in the dynamic window: evading"
         return self._finish(self._filtered(pose, u_ref, obs.obstacles, diag), t0, "navigating", diag)
@@ -146,6 +149,22 @@ class Controller:
                 return self._finish(self._filtered(pose, u_ref, obs.obstacles, diag), t0, "navigating", diag)
         self._reached = True
         return self._finish(self._brake_command(diag, "goal reached"), t0, "goal_reached", diag)
+
+    def _track(self, pose: FloatArray, v: float, omega: float, w_c: float) -> float:
+        """Eq 14's tracking term x_d(V) + K sat(μ e): the chosen yaw rate plus a saturated
+        correction of the signed lateral error e to the path, kept inside the dynamic window."""
+        p = self.params
+        k, width = p.local.track_gain, p.local.track_saturation
+        if k <= 0 or len(self._path) < 2 or v <= 0.05:
+            return omega
+        proj = pathlib.project(pose[:2], self._path, self._s_path)
+        if float(proj.distance) > 2 * width:
+            return omega  # far off (avoiding something): leave it to the planner
+        a = pathlib.point_at(self._path, float(proj.s), self._s_path)
+        left = -math.sin(float(proj.heading)) * (pose[0] - a[0]) + math.cos(float(proj.heading)) * (pose[1] - a[1])
+        corrected = omega - k * float(np.clip(left / width, -1.0, 1.0))
+        dw = p.robot.alpha_max * p.dwa.window_time
+        return float(np.clip(corrected, max(-p.robot.omega_max, w_c - dw), min(p.robot.omega_max, w_c + dw)))
 
     def _turn_rate(self, err: float, w_c: float) -> float:
         """Yaw rate that turns in place towards a heading error err [rad], within the window."""

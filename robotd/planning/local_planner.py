@@ -127,7 +127,7 @@ class LocalPlanner:
         xy = ev.poses[..., :2]
         proj = pathlib.project(xy, target.path, target.s)
         # distance to the path, weighted towards the near future
-        decay = np.exp(-ev.times / 1.5)
+        decay = np.exp(-ev.times / 0.8)
         path_dist = (proj.distance * decay).sum(axis=1) / decay.sum()
         progress = (proj.s[:, -1] - target.s_robot) / (robot.v_max * dwa.horizon)
         heading = np.abs(wrap_angle(ev.poses[:, -1, 2] - proj.heading[:, -1])) / math.pi

@@ -147,6 +147,8 @@ class LocalPlannerParams(_Params):
     segments: int = Field(1, ge=1, le=3, description="commands in the refined sequence (1 = a single (v, ω))")
     mpa: MPAParams = MPAParams(population=16, iterations=4)
     lookahead: float = Field(1.0, gt=0, description="carrot distance along the global path [m]")
+    track_gain: float = Field(0.6, ge=0, description="K of eq 14's tracking term: yaw rate per saturated error [rad/s]")
+    track_saturation: float = Field(0.2, gt=0, description="1/μ of eq 14: the lateral error where sat() saturates [m]")
 
 
 class SafetyFilterParams(_Params):

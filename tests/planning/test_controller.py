@@ -129,3 +129,19 @@ def test_diagnostics_serialise():
     d = cmd.diagnostics.to_dict()
     assert isinstance(d["global_path"], list) and len(d["global_path"]) > 2
     assert d["replanned"] is True and d["step_ms"] >= 0
+
+
+def test_tracking_term_turns_back_towards_the_path():
+    """Eq 14's x_d + K sat(μ e): left of the path -> turn right, saturating at the gain."""
+    ctl = Controller(ControllerParams(workspace=(0, 0, 12, 6)))
+    ctl.step(Observation(0.0, np.array([1.0, 3.0, 0.0]), np.zeros(2), ObstacleSet.empty(), Goal(11.0, 3.0)))
+    k = ctl.params.local.track_gain
+    width = ctl.params.local.track_saturation
+    on = ctl._track(np.array([3.0, 3.0, 0.0]), 0.4, 0.0, 0.0)
+    left = ctl._track(np.array([3.0, 3.0 + 0.5 * width, 0.0]), 0.4, 0.0, 0.0)
+    right = ctl._track(np.array([3.0, 3.0 - 1.5 * width, 0.0]), 0.4, 0.0, 0.0)
+    assert on == pytest.approx(0.0, abs=1e-3)
+    assert left == pytest.approx(-0.5 * k, abs=1e-2)
+    dw = ctl.params.robot.alpha_max * ctl.params.dwa.window_time
+    assert right == pytest.approx(min(k, dw), abs=1e-2)  # saturated, and inside the window
+    assert ctl._track(np.array([3.0, 3.0 + 3 * width, 0.0]), 0.4, 0.1, 0.0) == 0.1  # far off: the planner's call
