@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 import can
@@ -17,6 +18,7 @@ import pytest
 from .bus_helpers import vcan_problem
 
 CHANNEL = os.environ.get("VCAN_CHANNEL", "vcan0")
+REPO = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="session")
@@ -55,3 +57,18 @@ def open_bus(vcan_channel: str) -> Iterator[Callable[..., can.BusABC]]:
 def vcan_bus(open_bus: Callable[..., can.BusABC]) -> can.BusABC:
     """One `socketcan` bus on the vcan interface."""
     return open_bus()
+
+
+@pytest.fixture(scope="session")
+def hil_out() -> Path:
+    """Where results meant for the host go: $VCAN_OUT (scripts/vcan-test sets it; inside the VM
+    the one directory written back to the host), else out/vcan of the repository."""
+    out = Path(os.environ.get("VCAN_OUT") or REPO / "out" / "vcan")
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+@pytest.fixture(scope="session")
+def hil_where() -> str:
+    """"vm" or "native" ($VCAN_WHERE, set by scripts/vcan-test), for labelling measured figures."""
+    return os.environ.get("VCAN_WHERE", "native")

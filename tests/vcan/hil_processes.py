@@ -1,0 +1,364 @@
+"""The hardware-in-the-loop bench's processes: firmware-sim, robotd, python-can's logger, the bus
+noise generator, each a real process of its own on the vcan interface.
+
+Every process is started with `sys.executable` from the repository root, its stdout and stderr
+read line by line by threads (so a chatty process never blocks on a full pipe), and waited for
+by what it prints ("ready" lines, JSON documents), never by sleeping. Timeouts here are upper
+bounds for a slow VM (Python is ~30x slower inside it), not speed requirements.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+REPO = Path(__file__).resolve().parents[2]
+HERE = Path(__file__).resolve().parent
+FIELD = HERE / "hil_field.toml"
+CONFIG_TEMPLATE = HERE / "robotd-vcan.toml.in"
+
+PLANNING_LIGHT = HERE / "planning-light.toml"
+
+START_TIMEOUT = 240.0  # [s] for a process to import everything and come up inside the VM
+STOP_TIMEOUT = 60.0  # [s] for a process to exit after SIGTERM/SIGINT inside the VM
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that is free right now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _toml_string_safe(value: str, what: str) -> str:
+    if any(c in value for c in '"\\\n'):
+        raise ValueError(f"{what} {value!r} cannot go into a TOML basic string unescaped")
+    return value
+
+
+def render_robotd_config(
+    path: Path,
+    *,
+    channel: str,
+    link_dir: Path,
+    zenoh_listen: str,
+    zenoh_connect: str,
+    extra: str = "",
+) -> Path:
+    """Write robotd-vcan.toml.in with its @TOKENS@ filled in to `path`, plus `extra` TOML (new
+    sections only, e.g. a [goal]); returns `path`."""
+    text = CONFIG_TEMPLATE.read_text(encoding="utf-8")
+    for token, value in {
+        "@CHANNEL@": channel,
+        "@LINK_DIR@": str(link_dir),
+        "@ZENOH_LISTEN@": zenoh_listen,
+        "@ZENOH_CONNECT@": zenoh_connect,
+    }.items():
+        text = text.replace(token, _toml_string_safe(value, token))
+    leftover = [tok for line in text.splitlines() for tok in re.findall(r"@[A-Z_]+@", line.split("#", 1)[0])]
+    if leftover:
+        raise ValueError(f"unfilled tokens in {CONFIG_TEMPLATE.name}: {sorted(set(leftover))}")
+    path.write_text(text + ("\n" + extra if extra else ""), encoding="utf-8")
+    return path
+
+
+def planning_choice() -> str:
+    """$HIL_PLANNING: "default" (the shipped [planning]) or "light" (planning-light.toml)."""
+    choice = os.environ.get("HIL_PLANNING", "default") or "default"
+    if choice not in ("default", "light"):
+        raise ValueError(f"HIL_PLANNING must be default or light, not {choice!r}")
+    return choice
+
+
+def planning_toml() -> str:
+    """The [planning] sections to append to robotd's config for `planning_choice()` ("" for default)."""
+    return PLANNING_LIGHT.read_text(encoding="utf-8") if planning_choice() == "light" else ""
+
+
+def scenario_at(path: Path, x: float, y: float, yaw: float) -> Path:
+    """hil_field.toml with its start moved to (x [m], y [m], yaw [rad]): the field a restarted
+    firmware-sim must simulate so that the robot is where it stood when its controller died."""
+    lines = FIELD.read_text(encoding="utf-8").splitlines()
+    moved = [f"start = {{ x = {x:.4f}, y = {y:.4f}, yaw = {yaw:.5f} }}" if ln.startswith("start =") else ln for ln in lines]
+    if moved == lines:
+        raise ValueError(f"no 'start =' line in {FIELD}")
+    path.write_text("\n".join(moved) + "\n", encoding="utf-8")
+    return path
+
+
+@dataclass
+class _Line:
+    t: float  # time.monotonic() when read [s]
+    text: str
+
+
+class LineLog:
+    """Lines of one text stream, read by a thread; wait for a line by predicate."""
+
+    def __init__(self, stream: IO[str], name: str) -> None:
+        self.name = name
+        self.lines: list[_Line] = []
+        self.closed = threading.Event()
+        self._cond = threading.Condition()
+        self._thread = threading.Thread(target=self._read, args=(stream,), name=f"lines-{name}", daemon=True)
+        self._thread.start()
+
+    def _read(self, stream: IO[str]) -> None:
+        try:
+            for raw in stream:
+                with self._cond:
+                    self.lines.append(_Line(time.monotonic(), raw.rstrip("\n")))
+                    self._cond.notify_all()
+        except (OSError, ValueError):
+            pass
+        finally:
+            with self._cond:
+                self.closed.set()
+                self._cond.notify_all()
+
+    def texts(self, start: int = 0) -> list[str]:
+        with self._cond:
+            return [ln.text for ln in self.lines[start:]]
+
+    def __len__(self) -> int:
+        with self._cond:
+            return len(self.lines)
+
+    def wait_for(self, accept: Callable[[str], bool], timeout: float, start: int = 0) -> str | None:
+        """The first line from index `start` on that `accept`s, waiting up to `timeout` [s];
+        None when the stream ended or the time ran out first."""
+        deadline = time.monotonic() + timeout
+        index = start
+        with self._cond:
+            while True:
+                while index < len(self.lines):
+                    text = self.lines[index].text
+                    index += 1
+                    if accept(text):
+                        return text
+                left = deadline - time.monotonic()
+                if self.closed.is_set() or left <= 0:
+                    return None
+                self._cond.wait(left)
+
+    def join(self, timeout: float) -> None:
+        self._thread.join(timeout)
+
+
+@dataclass
+class BenchProcess:
+    """A child process with its stdout and stderr read into `LineLog`s."""
+
+    name: str
+    argv: list[str]
+    process: subprocess.Popen[str] = field(init=False)
+    stdout: LineLog = field(init=False)
+    stderr: LineLog = field(init=False)
+    stdin_pipe: bool = False
+    niceness: int = 0  # nice(1) increment; negative needs root (else nice warns and runs it as is)
+
+    def __post_init__(self) -> None:
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        argv = ["nice", "-n", str(self.niceness), *self.argv] if self.niceness else self.argv
+        self.process = subprocess.Popen(
+            argv,
+            cwd=REPO,
+            env=env,
+            stdin=subprocess.PIPE if self.stdin_pipe else subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        assert self.process.stdout is not None and self.process.stderr is not None
+        self.stdout = LineLog(self.process.stdout, f"{self.name}.stdout")
+        self.stderr = LineLog(self.process.stderr, f"{self.name}.stderr")
+
+    @property
+    def pid(self) -> int:
+        return self.process.pid
+
+    @property
+    def running(self) -> bool:
+        return self.process.poll() is None
+
+    def send_signal(self, sig: signal.Signals) -> None:
+        self.process.send_signal(sig)
+
+    def wait(self, timeout: float = STOP_TIMEOUT) -> int:
+        """Exit status after the process ends (it is killed if it does not end within `timeout`)."""
+        try:
+            code = self.process.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait()
+            raise AssertionError(f"{self.name} did not exit within {timeout} s; killed\n{self.log_tail()}") from None
+        self.stdout.join(5.0)
+        self.stderr.join(5.0)
+        return code
+
+    def stop(self, sig: signal.Signals = signal.SIGTERM, timeout: float = STOP_TIMEOUT) -> int:
+        """Send `sig` (a stopped process is continued first) and return the exit status."""
+        if self.running:
+            self.process.send_signal(signal.SIGCONT)
+            self.process.send_signal(sig)
+        return self.wait(timeout)
+
+    def kill(self) -> None:
+        """SIGKILL, reaped (no-op when it already ended)."""
+        if self.running:
+            self.process.kill()
+        self.process.wait()
+        self.stdout.join(5.0)
+        self.stderr.join(5.0)
+
+    def log_tail(self, lines: int = 40) -> str:
+        err = self.stderr.texts()[-lines:]
+        out = self.stdout.texts()[-lines:]
+        return f"--- {self.name} stderr (last {len(err)} lines)\n" + "\n".join(err) + (
+            f"\n--- {self.name} stdout\n" + "\n".join(out) if out else ""
+        )
+
+    def save_logs(self, directory: Path, prefix: str) -> Path:
+        """Write everything it printed to directory/prefix-<name>.log (for a look after the run)."""
+        path = directory / f"{prefix}-{self.name}.log"
+        path.write_text(
+            f"# {' '.join(self.argv)}\n# exit status {self.process.poll()}\n--- stderr\n"
+            + "\n".join(self.stderr.texts()) + "\n--- stdout\n" + "\n".join(self.stdout.texts()) + "\n",
+            encoding="utf-8",
+        )
+        return path
+
+    def wait_for_stdout(self, accept: Callable[[str], bool], what: str, timeout: float = START_TIMEOUT) -> str:
+        line = self.stdout.wait_for(accept, timeout)
+        if line is None:
+            state = "exited with status %s" % self.process.poll() if not self.running else f"no such line within {timeout} s"
+            raise AssertionError(f"{self.name}: {what}: {state}\n{self.log_tail()}")
+        return line
+
+
+def _json_with(schema: str) -> Callable[[str], bool]:
+    def accept(line: str) -> bool:
+        if not line.startswith("{"):
+            return False
+        try:
+            return json.loads(line).get("schema") == schema
+        except json.JSONDecodeError:
+            return False
+
+    return accept
+
+
+class FirmwareSim(BenchProcess):
+    """`firmware-sim` (python -m firmware_sim.cli) on the vcan interface, no camera; its ptys
+    published as links in `link_dir` (stable paths for robotd's config, also across restarts).
+
+    It runs at nice -10 (where allowed): on the robot the motor controllers and sensors are
+    hardware of their own whose timing does not depend on the robot computer's load; on one
+    slow machine the twin must not be the part that misses its 10 ms ticks and 100 ms heartbeats.
+    """
+
+    NICENESS = -10
+
+    def __init__(self, *, config: Path, scenario: Path, channel: str, link_dir: Path, extra: Sequence[str] = ()) -> None:
+        super().__init__(
+            "firmware-sim",
+            [
+                sys.executable, "-m", "firmware_sim.cli",
+                "--scenario", str(scenario), "--config", str(config),
+                "--can-interface", "socketcan", "--can-channel", channel,
+                "--no-camera", "--link-dir", str(link_dir), *extra,
+            ],
+            niceness=self.NICENESS,
+        )
+        self.ports: dict[str, Any] = {}
+
+    def wait_ready(self, timeout: float = START_TIMEOUT) -> dict[str, Any]:
+        """The ports document (firmware-sim/ports/1): it is on the bus and its ptys are open."""
+        self.ports = json.loads(self.wait_for_stdout(_json_with("firmware-sim/ports/1"), "ports line", timeout))
+        return self.ports
+
+    def finish(self) -> dict[str, Any]:
+        """SIGTERM; the summary document (firmware-sim/summary/1: ground truth of the run)."""
+        code = self.stop(signal.SIGTERM)
+        assert code == 0, f"firmware-sim exited with status {code}\n{self.log_tail()}"
+        line = self.stdout.wait_for(_json_with("firmware-sim/summary/1"), 1.0)
+        assert line is not None, f"firmware-sim printed no summary\n{self.log_tail()}"
+        return json.loads(line)
+
+    def axis_log(self, start: int = 0) -> list[str]:
+        """Its 'axis node N: state S, errors E' log lines (the twin's own account of its axes)."""
+        return [t for t in self.stderr.texts(start) if "axis node" in t]
+
+    def collisions(self) -> list[str]:
+        return [t for t in self.stderr.texts() if "collision at" in t]
+
+
+class Robotd(BenchProcess):
+    """`python -m robotd --config FILE [ARGS...]`: the daemon with its real drivers."""
+
+    def __init__(self, *, config: Path, args: Sequence[str] = ()) -> None:
+        super().__init__("robotd", [sys.executable, "-m", "robotd", "--config", str(config), *args])
+
+    def freeze(self) -> None:
+        """SIGSTOP: the whole process stands still, as if its computer hung."""
+        self.send_signal(signal.SIGSTOP)
+
+    def thaw(self) -> None:
+        self.send_signal(signal.SIGCONT)
+
+
+class CanLogger(BenchProcess):
+    """python-can's logger, `python -m can.logger -i socketcan -c CHANNEL -f FILE.log`: every frame
+    on the bus to a candump-format file (.log: python-can's canutils writer), with kernel time
+    stamps. Stopped with SIGINT, on which it closes the file."""
+
+    def __init__(self, *, channel: str, path: Path) -> None:
+        self.path = path
+        super().__init__("can.logger", [sys.executable, "-m", "can.logger", "-i", "socketcan", "-c", channel, "-f", str(path)])
+
+    def wait_ready(self, timeout: float = START_TIMEOUT) -> None:
+        self.wait_for_stdout(lambda t: t.startswith("Can Logger (Started"), "start line", timeout)
+
+    def finish(self) -> Path:
+        code = self.stop(signal.SIGINT)
+        assert code == 0, f"can.logger exited with status {code}\n{self.log_tail()}"
+        return self.path
+
+
+class BusNoise(BenchProcess):
+    """tests/vcan/bus_noise.py: frames for other node ids and malformed frames for ours, until
+    its stdin closes; then it prints what it sent as one JSON line."""
+
+    def __init__(self, *, channel: str, other_rate: float, malformed_rate: float, our_nodes: Sequence[int]) -> None:
+        super().__init__(
+            "bus-noise",
+            [
+                sys.executable, "-m", "tests.vcan.bus_noise", channel,
+                "--other-rate", str(other_rate), "--malformed-rate", str(malformed_rate),
+                "--our-nodes", ",".join(str(n) for n in our_nodes),
+            ],
+            stdin_pipe=True,
+        )
+
+    def wait_ready(self, timeout: float = START_TIMEOUT) -> None:
+        self.wait_for_stdout(lambda t: t == "ready", "ready line", timeout)
+
+    def finish(self) -> dict[str, Any]:
+        assert self.process.stdin is not None
+        self.process.stdin.close()
+        code = self.wait()
+        assert code == 0, f"bus-noise exited with status {code}\n{self.log_tail()}"
+        line = self.stdout.wait_for(lambda t: t.startswith("{"), 1.0)
+        assert line is not None, f"bus-noise printed no counts\n{self.log_tail()}"
+        return json.loads(line)
