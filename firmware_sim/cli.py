@@ -58,6 +58,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="MJPEG port on 127.0.0.1 (default 0: the OS picks one; see the ports line)")
     p.add_argument("--camera-fps", type=float, default=10.0, metavar="F", help="camera frames per second (default 10)")
     p.add_argument("--no-camera", action="store_true", help="do not render or serve the camera")
+    p.add_argument("--heartbeat-period", type=float, default=0.1, metavar="S",
+                   help="the axes' heartbeat interval, as ODrive's can.heartbeat_rate_ms (default 0.1 s)")
+    p.add_argument("--encoder-period", type=float, default=0.01, metavar="S",
+                   help="the axes' encoder-estimate interval, as ODrive's can.encoder_rate_ms (default 0.01 s)")
+    p.add_argument("--axis-watchdog", type=float, default=0.5, metavar="S",
+                   help="the axes' watchdog, as ODrive's axis.config.watchdog_timeout (default 0.5 s; 0: off)")
     p.add_argument("--ports-file", metavar="FILE",
                    help="also write the ports document as JSON to FILE (atomically; removed on exit)")
     p.add_argument("--link-dir", metavar="DIR",
@@ -81,6 +87,9 @@ def _config_from(args: argparse.Namespace) -> SimRigConfig:
         "camera_port": args.camera_port,
         "camera_fps": args.camera_fps,
         "link_dir": args.link_dir,
+        "heartbeat_period": args.heartbeat_period,
+        "encoder_period": args.encoder_period,
+        "axis_watchdog": args.axis_watchdog,
     }
     try:
         return SimRigConfig(**sections, **options)

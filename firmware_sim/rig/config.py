@@ -51,6 +51,15 @@ class SimRigConfig(BaseModel):
     ultrasonic_rate_hz: float = Field(10.0, gt=0.0, le=50.0, description="frames per second per sensor")
     ultrasonic_noise: float = Field(0.01, ge=0.0, description="half-width of the uniform range noise [m]")
     link_dir: str | None = Field(None, description="also publish each sensor's pty as the symlink link_dir/<name>")
+    heartbeat_period: float = Field(
+        0.1, gt=0.0, le=10.0, description="the axes' heartbeat interval (ODrive can.heartbeat_rate_ms) [s]"
+    )
+    encoder_period: float = Field(
+        0.01, gt=0.0, le=1.0, description="the axes' encoder-estimate interval (ODrive can.encoder_rate_ms) [s]"
+    )
+    axis_watchdog: float = Field(
+        0.5, ge=0.0, le=60.0, description="the axes' watchdog (ODrive axis.config.watchdog_timeout) [s]; 0: off"
+    )
     camera_enabled: bool = Field(True, description="render and serve the camera")
     camera_fps: float = Field(10.0, gt=0.0, le=30.0, description="frames rendered and served per second")
     camera_port: int = Field(0, ge=0, le=65535, description="MJPEG port on 127.0.0.1; 0: the OS picks one")

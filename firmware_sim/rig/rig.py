@@ -194,7 +194,13 @@ class SimRig:
     def _open_twins(self, cfg: SimRigConfig) -> None:
         self._bus = self._bus_factory(cfg.bus_interface, cfg.bus_channel)
         twin_cfg = twin_config_for(
-            cfg.motors, tick_period=cfg.tick_period, seed=cfg.seed, send_timeout=cfg.motors.send_timeout
+            cfg.motors,
+            tick_period=cfg.tick_period,
+            seed=cfg.seed,
+            send_timeout=cfg.motors.send_timeout,
+            heartbeat_period=cfg.heartbeat_period,
+            encoder_period=cfg.encoder_period,
+            watchdog_timeout=cfg.axis_watchdog,
         )
         plant = _LockedWorldPlant(WorldPlant(self._world, cfg.motors.transmission), self.lock)
         self._odrive = OdriveTwin(self._bus, plant, twin_cfg)

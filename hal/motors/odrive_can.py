@@ -1,8 +1,10 @@
 """Two ODrive axes over CAN Simple on any python-can bus: the robot's wheel motors.
 
-Frames are read by one `can.Notifier` attached to the asyncio loop (``loop.add_reader`` on
-buses with a file descriptor such as socketcan, a reader thread handing frames to the loop
-otherwise). Every received frame goes through `hal.motors.odrive_protocol.decode`; anything
+Frames are read on the asyncio loop: on buses with a file descriptor (socketcan) by a
+``loop.add_reader`` callback that takes every frame waiting at each wake-up (python-can's
+`can.Notifier` takes one per wake-up, so a control loop that runs late and yields once between
+cycles would fall ever further behind the bus and see live nodes as silent); otherwise by a
+`can.Notifier` whose reader thread hands frames to the loop. Every received frame goes through `hal.motors.odrive_protocol.decode`; anything
 that is not a valid device message for our two nodes is counted in `health` and dropped:
 
 =========================  ====================================================================
@@ -18,6 +20,7 @@ foreign_frames             29-bit ids (not CAN Simple); bus_error_frames: CAN er
 heartbeat_lost             transitions of a node into heartbeat loss
 send_errors                frames the bus refused; bad_command, command_clamped: command()
 listener_errors            exceptions in the frame handler (a bug; the frame is dropped)
+receive_errors             the bus refused a read (socketcan reader)
 =========================  ====================================================================
 
 The health fault names, per wheel, heartbeat loss, axis errors by name and (while active) an
@@ -75,6 +78,7 @@ log = logging.getLogger(__name__)
 
 _INPUT_MODES = {"passthrough": InputMode.PASSTHROUGH, "vel_ramp": InputMode.VEL_RAMP}
 _NOTIFIER_POLL_S = 0.05
+_MAX_FRAMES_PER_WAKEUP = 1000  # bounds one reader callback (~5 s of both axes' traffic)
 
 
 @dataclass
@@ -92,6 +96,15 @@ class _AxisTrack:
     bus_current: float | None = None
     bus_seq: int = 0
     heartbeat_lost: bool = False
+
+
+def _file_descriptor(bus: can.BusABC) -> int | None:
+    """The bus's file descriptor for ``loop.add_reader``, or None if it has none (e.g. virtual)."""
+    try:
+        fd = bus.fileno()
+    except NotImplementedError:
+        return None
+    return fd if isinstance(fd, int) and fd >= 0 else None
 
 
 def _age(now: float, then: float | None) -> float:
@@ -117,6 +130,7 @@ class OdriveCanMotors(MotorDriver):
         self._injected_bus = bus
         self._bus: can.BusABC | None = None
         self._notifier: can.Notifier | None = None
+        self._reader_fd: int | None = None
         self._monitor: asyncio.Task[None] | None = None
         self._clock = clock
         self._news = asyncio.Event()
@@ -131,8 +145,13 @@ class OdriveCanMotors(MotorDriver):
         self._news = asyncio.Event()
         self._tracks = {wheel: _AxisTrack(track.node_id) for wheel, track in self._tracks.items()}
         self._bus = self._injected_bus if self._injected_bus is not None else self._open_bus()
+        fd = _file_descriptor(self._bus)
         try:
-            self._notifier = can.Notifier(self._bus, [self._on_frame], timeout=_NOTIFIER_POLL_S, loop=loop)
+            if fd is not None:
+                loop.add_reader(fd, self._drain_bus)
+                self._reader_fd = fd
+            else:
+                self._notifier = can.Notifier(self._bus, [self._on_frame], timeout=_NOTIFIER_POLL_S, loop=loop)
         except ValueError as exc:
             self._close_bus()
             raise MotorBusError(f"cannot read the bus: {exc}") from exc
@@ -222,6 +241,22 @@ class OdriveCanMotors(MotorDriver):
         )
 
     # --- receiving --------------------------------------------------------------------------
+
+    def _drain_bus(self) -> None:
+        """The bus's socket is readable: handle every frame waiting (bounded), not just one."""
+        bus = self._bus
+        for _ in range(_MAX_FRAMES_PER_WAKEUP):
+            if bus is None:
+                return
+            try:
+                frame = bus.recv(0.0)
+            except can.CanError as exc:
+                self.health.count("receive_errors")
+                log.warning("motors: reading %s failed: %s", self._bus_name(), exc)
+                return
+            if frame is None:
+                return
+            self._on_frame(frame)
 
     def _on_frame(self, frame: can.Message) -> None:
         try:
@@ -419,6 +454,9 @@ class OdriveCanMotors(MotorDriver):
             with contextlib.suppress(asyncio.CancelledError):
                 await self._monitor
             self._monitor = None
+        if self._reader_fd is not None:
+            asyncio.get_running_loop().remove_reader(self._reader_fd)
+            self._reader_fd = None
         if self._notifier is not None:
             self._notifier.stop(timeout=2 * _NOTIFIER_POLL_S + 0.5)
             self._notifier = None

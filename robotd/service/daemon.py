@@ -361,7 +361,11 @@ class Daemon:
             self.watchdog.cycle(ended, on_time=not record.deadline_missed)
             self.stats.skipped(schedule.advance(loop.time()))
             self._verdict(ended)
-            await asyncio.sleep(0)  # let readers and command decisions run even when late
+            # Yield twice: in the next loop iteration this task resumes before the I/O callbacks
+            # (CAN, serial) that iteration's poll found; the second yield lets them run first, so
+            # a late cycle still reads the frames that arrived during the previous one.
+            await asyncio.sleep(0)
+            await asyncio.sleep(0)
 
     def _cycle_safely(self, now: float) -> float:
         try:

@@ -21,7 +21,9 @@ from pathlib import Path
 
 import pytest
 
-from firmware_sim.cli import main
+from firmware_sim.cli import _config_from, build_parser, main
+from firmware_sim.rig import SimRig
+from firmware_sim.world.random_field import resolve_scenario
 from hal.ultrasonic.frame import FrameParser
 
 START_TIMEOUT = 60.0  # [s] generous: imports on a loaded 2-core machine
@@ -133,6 +135,18 @@ def test_config_sections_shape_the_twin(tmp_path: Path, capsys: pytest.CaptureFi
     assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # handlers restored
 
 
+def test_heartbeat_encoder_and_watchdog_periods_shape_the_twin() -> None:
+    args = build_parser().parse_args(["--scenario", "env1", "--heartbeat-period", "0.5", "--axis-watchdog", "2",
+                                      "--encoder-period", "0.05",
+                                      "--can-interface", "virtual", "--can-channel", "cli-twin", "--no-camera"])
+    config = _config_from(args)
+    assert (config.heartbeat_period, config.encoder_period, config.axis_watchdog) == (0.5, 0.05, 2.0)
+    with SimRig(resolve_scenario("env1"), config) as rig:
+        assert rig._odrive is not None
+        twin = rig._odrive.config
+        assert (twin.heartbeat_period, twin.encoder_period, twin.watchdog_timeout) == (0.5, 0.05, 2.0)
+
+
 @pytest.mark.parametrize(
     ("args", "status", "message"),
     [
@@ -140,6 +154,7 @@ def test_config_sections_shape_the_twin(tmp_path: Path, capsys: pytest.CaptureFi
         (["--scenario", "env1", "--fault", "can_loss=7"], 2, "fraction in [0, 1]"),
         (["--scenario", "env1", "--fault", "serial_stop:rear"], 2, "no ultrasonic sensor 'rear'"),
         (["--scenario", "env1", "--camera-fps", "500"], 2, "--camera-fps"),
+        (["--scenario", "env1", "--heartbeat-period", "0"], 2, "--heartbeat-period"),
         (["--scenario", "env1", "--can-interface", "socketcan", "--can-channel", "nosuchcan0"], 1, "cannot start"),
         (["--scenario", "env1", "--can-interface", "nosuchinterface"], 1, "cannot start"),
     ],

@@ -47,6 +47,41 @@ def _toml_string_safe(value: str, what: str) -> str:
     return value
 
 
+@dataclass(frozen=True)
+class BenchRates:
+    """The bench's clocks [s, Hz]: robotd's control rate and the twin's ODrive settings (heartbeat
+    and encoder-estimate intervals, axis watchdog), which a robot integrator sets to what the robot
+    computer keeps up with. robotd's heartbeat timeout and encoder max age are three heartbeat
+    periods."""
+
+    control_rate_hz: float
+    heartbeat_period: float
+    encoder_period: float
+    axis_watchdog: float
+
+    @property
+    def heartbeat_timeout(self) -> float:
+        return 3.0 * self.heartbeat_period
+
+    def firmware_sim_args(self) -> list[str]:
+        return ["--heartbeat-period", f"{self.heartbeat_period:g}", "--encoder-period", f"{self.encoder_period:g}",
+                "--axis-watchdog", f"{self.axis_watchdog:g}"]
+
+
+#: natively: the ODrive defaults and the shipped 10 Hz. Inside the VM without KVM (Python ~30-50x
+#: slower, two emulated CPUs shared by robotd, firmware-sim, the test and the logger) one control
+#: cycle takes ~0.4 s, so the VM is configured as the slow robot computer it stands in for.
+BENCH_RATES = {
+    "native": BenchRates(control_rate_hz=10.0, heartbeat_period=0.1, encoder_period=0.01, axis_watchdog=0.5),
+    "vm": BenchRates(control_rate_hz=2.0, heartbeat_period=0.25, encoder_period=0.05, axis_watchdog=1.5),
+}
+
+
+def bench_rates() -> BenchRates:
+    """The rates for $VCAN_WHERE (scripts/vcan-test sets it; "native" otherwise)."""
+    return BENCH_RATES[os.environ.get("VCAN_WHERE", "native")]
+
+
 def render_robotd_config(
     path: Path,
     *,
@@ -54,6 +89,7 @@ def render_robotd_config(
     link_dir: Path,
     zenoh_listen: str,
     zenoh_connect: str,
+    rates: BenchRates,
     extra: str = "",
 ) -> Path:
     """Write robotd-vcan.toml.in with its @TOKENS@ filled in to `path`, plus `extra` TOML (new
@@ -64,6 +100,8 @@ def render_robotd_config(
         "@LINK_DIR@": str(link_dir),
         "@ZENOH_LISTEN@": zenoh_listen,
         "@ZENOH_CONNECT@": zenoh_connect,
+        "@RATE_HZ@": f"{rates.control_rate_hz:g}",
+        "@HEARTBEAT_TIMEOUT@": f"{rates.heartbeat_timeout:g}",
     }.items():
         text = text.replace(token, _toml_string_safe(value, token))
     leftover = [tok for line in text.splitlines() for tok in re.findall(r"@[A-Z_]+@", line.split("#", 1)[0])]
@@ -270,14 +308,15 @@ class FirmwareSim(BenchProcess):
 
     NICENESS = -10
 
-    def __init__(self, *, config: Path, scenario: Path, channel: str, link_dir: Path, extra: Sequence[str] = ()) -> None:
+    def __init__(self, *, config: Path, scenario: Path, channel: str, link_dir: Path, rates: BenchRates,
+                 extra: Sequence[str] = ()) -> None:
         super().__init__(
             "firmware-sim",
             [
                 sys.executable, "-m", "firmware_sim.cli",
                 "--scenario", str(scenario), "--config", str(config),
                 "--can-interface", "socketcan", "--can-channel", channel,
-                "--no-camera", "--link-dir", str(link_dir), *extra,
+                "--no-camera", "--link-dir", str(link_dir), *rates.firmware_sim_args(), *extra,
             ],
             niceness=self.NICENESS,
         )

@@ -18,6 +18,7 @@ never on how fast the test itself runs.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import time
@@ -30,16 +31,17 @@ import numpy as np
 import pytest
 
 from . import can_simple as cs
-from firmware_sim.odrive import twin_config_for
 from robotd.service.config import load_config
 
 from .hil_processes import (
     FIELD,
     START_TIMEOUT,
+    BenchRates,
     BusNoise,
     CanLogger,
     FirmwareSim,
     Robotd,
+    bench_rates,
     free_port,
     planning_choice,
     planning_toml,
@@ -54,7 +56,7 @@ START = (1.5, 4.0)  # [m] the start of hil_field.toml
 EAST = (9.5, 4.0)  # [m] its goal, past its obstacle
 WEST = (2.0, 4.0)  # [m] back near the start, past the obstacle again
 GOAL_TOLERANCE = 0.3  # [m] goal_policy.default_tolerance
-LEG_TIMEOUT = 300.0  # [s] bound for one leg inside the VM
+LEG_TIMEOUT = 240.0  # [s] bound for one leg inside the VM
 STALL = 3.0  # [s] how long robotd stays frozen
 HOLD = 3.0  # [s] how long the test watches that nothing moves while the e-stop is latched
 STILL_TURNS_PER_S = 0.01  # |encoder velocity| below this is standing [turns/s]
@@ -75,10 +77,9 @@ class Timing:
     nodes: tuple[int, int]  # [left, right] node ids
 
     @classmethod
-    def of(cls, config: Path) -> "Timing":
+    def of(cls, config: Path, rates: BenchRates) -> "Timing":
         cfg = load_config(config)
-        twin = twin_config_for(cfg.motors)
-        return cls(cfg.control.period, cfg.motors.heartbeat_timeout, twin.heartbeat_period, twin.watchdog_timeout,
+        return cls(cfg.control.period, cfg.motors.heartbeat_timeout, rates.heartbeat_period, rates.axis_watchdog,
                    cfg.motors.node_ids)
 
 
@@ -90,6 +91,7 @@ class Bench:
     prefix: str
     config: Path
     timing: Timing
+    rates: BenchRates
     watch: ZenohWatch
     tap: cs.BusTap
     robotd: Robotd
@@ -102,7 +104,8 @@ class Bench:
         return self.sims[-1]
 
     def start_sim(self, scenario: Path) -> FirmwareSim:
-        sim = FirmwareSim(config=self.config, scenario=scenario, channel=self.channel, link_dir=self.tmp / "sensors")
+        sim = FirmwareSim(config=self.config, scenario=scenario, channel=self.channel, link_dir=self.tmp / "sensors",
+                          rates=self.rates)
         self.sims.append(sim)
         return sim
 
@@ -148,12 +151,14 @@ class Bench:
 def bench(vcan_channel: str, tmp_path_factory: pytest.TempPathFactory, hil_out: Path, hil_where: str) -> Iterator[Bench]:
     tmp = tmp_path_factory.mktemp("hil-faults")
     watch = ZenohWatch("hil", free_port())
+    rates = bench_rates()
     config = render_robotd_config(
         tmp / "robotd.toml",
         channel=vcan_channel,
         link_dir=tmp / "sensors",
         zenoh_listen=f"tcp/127.0.0.1:{free_port()}",
         zenoh_connect=watch.endpoint,
+        rates=rates,
         extra=planning_toml(),
     )
     prefix = f"hil-{hil_where}-{planning_choice()}"
@@ -162,12 +167,13 @@ def bench(vcan_channel: str, tmp_path_factory: pytest.TempPathFactory, hil_out: 
     bench = None
     robotd = None
     try:
-        sim = FirmwareSim(config=config, scenario=FIELD, channel=vcan_channel, link_dir=tmp / "sensors")
+        sim = FirmwareSim(config=config, scenario=FIELD, channel=vcan_channel, link_dir=tmp / "sensors", rates=rates)
         # robotd starts while firmware-sim is still importing: it waits for the heartbeats
         # (motors.startup_timeout) and reopens the sensor links until they exist, as on a robot
         # whose controllers boot late (and it saves a process start's worth of time in the VM).
         robotd = Robotd(config=config, args=["--summary-json", str(summary_path)])
-        bench = Bench(vcan_channel, tmp, hil_out, prefix, config, Timing.of(config), watch, tap, robotd, sims=[sim])
+        bench = Bench(vcan_channel, tmp, hil_out, prefix, config, Timing.of(config, rates), rates, watch, tap, robotd,
+                      sims=[sim])
         sim.wait_ready()
         watch.wait_for_event("ready", START_TIMEOUT)
         yield bench
@@ -177,6 +183,7 @@ def bench(vcan_channel: str, tmp_path_factory: pytest.TempPathFactory, hil_out: 
         bench.figures["robotd_summary"] = json.loads(summary_path.read_text())
         bench.figures["where"] = hil_where
         bench.figures["planning"] = planning_choice()
+        bench.figures["rates"] = dataclasses.asdict(rates)
         (hil_out / f"{prefix}.json").write_text(json.dumps(bench.figures, indent=2) + "\n")
     finally:
         if robotd is not None:

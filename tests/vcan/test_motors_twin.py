@@ -8,6 +8,7 @@ import asyncio
 import json
 import subprocess
 import sys
+import time
 from collections.abc import Awaitable, Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -180,6 +181,32 @@ def test_the_twin_watchdog_disarms_when_commands_stop_and_only_a_rearm_restores(
                 commanding.cancel()
             state = driver.state()
             assert state.left.axis_errors == () and state.left.axis_state == "CLOSED_LOOP_CONTROL"
+        finally:
+            await driver.shutdown()
+
+    scenario(body)
+
+
+def test_frames_queued_while_the_loop_was_blocked_are_all_read_at_the_next_wakeup(
+    twin: TwinProcess, vcan_channel: str
+) -> None:
+    """A control loop that ran late must not fall behind the bus: every frame the kernel queued
+    meanwhile is handled in the next loop iteration (python-can's Notifier reads one per wake-up,
+    so the daemon, which yields once between late cycles, used to see live nodes as silent)."""
+
+    async def body() -> None:
+        driver = new_driver(vcan_channel)
+        await driver.configure()
+        try:
+            await asyncio.sleep(0.2)
+            before = driver.state().health["counters"]
+            time.sleep(2.0)  # the loop blocked: the twin's heartbeats and encoder frames queue in the kernel
+            for _ in range(2):  # this task resumes in the first iteration, before that iteration's readers run
+                await asyncio.sleep(0)
+            after = driver.state().health["counters"]
+            handled = (after["heartbeats"] + after["encoder_frames"]) - (before["heartbeats"] + before["encoder_frames"])
+            assert handled >= 20, f"only {handled} frames handled in one loop iteration after a 2 s block"
+            assert after["heartbeats"] - before["heartbeats"] >= 4, (before, after)  # both nodes, ~10 Hz each
         finally:
             await driver.shutdown()
 
