@@ -265,7 +265,12 @@ class DaemonConfig(_Section):
                 f"planning.control_period = {self.planning.control_period}: expected 1 / control.rate_hz = {period:g} s;"
                 " set control.rate_hz instead"
             )
-        updates["planning"] = self.planning.model_copy(update={"workspace": ws_tuple, "control_period": period})
+        dwa = self.planning.dwa  # eq 9's window is one control period unless set on its own
+        if "window_time" not in dwa.model_fields_set:
+            dwa = dwa.model_copy(update={"window_time": period})
+        updates["planning"] = self.planning.model_copy(
+            update={"workspace": ws_tuple, "control_period": period, "dwa": dwa}
+        )
 
         # one robot: the motors' wheel radius is the planner's
         r_motor, r_plan = self.motors.transmission.wheel_radius, self.planning.robot.wheel_radius

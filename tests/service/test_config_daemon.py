@@ -68,8 +68,14 @@ def test_sim_resolves_pose_workspace_goal_and_derived_planning_keys() -> None:
     assert (cfg.goal.x, cfg.goal.y, cfg.goal.tolerance) == (28.0, 28.0, 0.3)
     assert cfg.planning.workspace == (0.0, 0.0, 30.0, 30.0)
     assert cfg.planning.control_period == pytest.approx(0.05)
+    assert cfg.planning.dwa.window_time == pytest.approx(0.05)  # eq 9's window: one control period
     assert cfg.zenoh.robot_id == "robot1"
     assert cfg.goal_policy_model.workspace == cfg.workspace
+
+
+def test_an_explicit_dynamic_window_time_is_kept() -> None:
+    cfg = parse_config({"workspace": WS, "control": {"rate_hz": 2.0}, "planning": {"dwa": {"window_time": 0.2}}})
+    assert (cfg.planning.control_period, cfg.planning.dwa.window_time) == (pytest.approx(0.5), pytest.approx(0.2))
 
 
 def test_explicit_keys_win_and_agreeing_duplicates_are_fine() -> None:

@@ -58,7 +58,7 @@ WEST = (2.0, 4.0)  # [m] back near the start, past the obstacle again
 GOAL_TOLERANCE = 0.3  # [m] goal_policy.default_tolerance
 LEG_TIMEOUT = 240.0  # [s] bound for one leg inside the VM
 STALL = 3.0  # [s] how long robotd stays frozen
-HOLD = 3.0  # [s] how long the test watches that nothing moves while the e-stop is latched
+HOLD = 8.0  # [s] how long the test watches that nothing moves while the e-stop is latched
 STILL_TURNS_PER_S = 0.01  # |encoder velocity| below this is standing [turns/s]
 HOST_COMMANDS = {cs.ESTOP, cs.SET_AXIS_STATE, cs.SET_CONTROLLER_MODE, cs.SET_INPUT_VEL, cs.SET_LIMITS, cs.CLEAR_ERRORS}
 #: the third party's rates [frames/s]: other nodes' traffic, malformed frames for ours. Inside the
