@@ -4,4 +4,5 @@ import sys
 
 from robotd.service.main import main
 
-sys.exit(main())
+if __name__ == "__main__":  # not when a spawned planner process imports this as __mp_main__
+    sys.exit(main())

@@ -1,5 +1,5 @@
-"""Where the global planner runs: inline (simulation, deterministic in simulated time) or on a
-worker thread (the daemon: the control loop never waits for a plan).
+"""Where the global planner runs: inline (simulation, deterministic in simulated time), on a
+worker thread, or in a worker process (the daemon: the control loop never waits for a plan).
 
 Both run the same `GlobalPlanner.plan`; the controller submits requests and polls for results.
 """
@@ -7,6 +7,10 @@ Both run the same `GlobalPlanner.plan`; the controller submits requests and poll
 from __future__ import annotations
 
 import concurrent.futures
+import concurrent.futures.process
+import contextlib
+import multiprocessing
+import os
 import threading
 from dataclasses import dataclass
 from typing import Protocol
@@ -88,13 +92,16 @@ class InlineRunner:
         pass
 
 
-class ThreadRunner:
-    """Plans on one worker thread; numpy releases the GIL in its heavy loops."""
+class _PoolRunner:
+    """One plan at a time on a one-worker executor; `_new_pool` makes the executor."""
 
     def __init__(self) -> None:
-        self._pool = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="global-planner")
+        self._pool = self._new_pool()
         self._future: concurrent.futures.Future[PlanResult] | None = None
         self._lock = threading.Lock()
+
+    def _new_pool(self) -> concurrent.futures.Executor:
+        raise NotImplementedError
 
     def submit(self, planner: GlobalPlanner, request: PlanRequest) -> bool:
         with self._lock:
@@ -104,12 +111,19 @@ class ThreadRunner:
             return True
 
     def poll(self) -> PlanResult | None:
+        """The finished result, once; re-raises what the plan raised (a dead worker process
+        included: the next submit gets a fresh one)."""
         with self._lock:
             fut = self._future
             if fut is None or not fut.done():
                 return None
             self._future = None
-        return fut.result()
+        try:
+            return fut.result()
+        except concurrent.futures.process.BrokenProcessPool:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = self._new_pool()
+            raise
 
     @property
     def busy(self) -> bool:
@@ -118,3 +132,44 @@ class ThreadRunner:
 
     def close(self) -> None:
         self._pool.shutdown(wait=False, cancel_futures=True)
+
+
+class ThreadRunner(_PoolRunner):
+    """Plans on one worker thread (numpy releases the GIL in its heavy loops, but the control
+    loop still waits for the GIL while a plan runs Python code)."""
+
+    def _new_pool(self) -> concurrent.futures.Executor:
+        return concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="global-planner")
+
+
+def _lower_priority(niceness: int) -> None:
+    with contextlib.suppress(OSError):
+        os.nice(niceness)
+
+
+class ProcessRunner(_PoolRunner):
+    """Plans in one worker process (spawned, so no threads of the daemon are forked), at
+    `niceness` below the daemon: the control loop never contends with a plan for the GIL, and
+    the OS gives the loop the CPU first. The worker starts (imports) at construction."""
+
+    def __init__(self, niceness: int = 5) -> None:
+        self.niceness = niceness
+        super().__init__()
+
+    def _new_pool(self) -> concurrent.futures.Executor:
+        pool = concurrent.futures.ProcessPoolExecutor(
+            max_workers=1,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_lower_priority,
+            initargs=(self.niceness,),
+        )
+        pool.submit(os.getpid)  # start the worker now, not at the first plan
+        return pool
+
+    def close(self) -> None:
+        """Stop at once: a plan in progress is abandoned (its process terminated)."""
+        processes = list(getattr(self._pool, "_processes", {}).values())  # no public API before 3.14
+        super().close()
+        for process in processes:
+            with contextlib.suppress(Exception):
+                process.terminate()

@@ -132,6 +132,9 @@ class ControlConfig(_Section):
         2.0, ge=0, description="before READY, wait this long for first data from every sensor [s] (not fatal)"
     )
     shutdown_timeout: float = Field(0.6, gt=0, description="how long stopping may wait for the axes to go IDLE [s]")
+    planner_worker: Literal["process", "thread"] = Field(
+        "process", description="where global plans run: a worker process (no GIL shared with the loop) or a thread"
+    )
 
     @property
     def period(self) -> float:

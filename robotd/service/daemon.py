@@ -48,7 +48,7 @@ from robotd.perception.pipeline import PerceptionPipeline
 from robotd.planning.controller import Controller
 from robotd.planning.kinematics import wheels_to_twist
 from robotd.planning.obstacles import ObstacleSet
-from robotd.planning.plan_runner import ThreadRunner
+from robotd.planning.plan_runner import ProcessRunner, ThreadRunner
 from robotd.planning.types import Command, Goal, Observation
 
 from . import telemetry_builder as tb
@@ -113,8 +113,10 @@ class Daemon:
         self.command_server: Any = None
         self.recorder: Any = None
         robot = config.planning.robot
-        self.controller = Controller(config.planning, ThreadRunner())
-        self.odometry = Odometry(config.motors.transmission.wheel_radius, robot.half_track, config.initial_pose_tuple)
+        runner = ProcessRunner() if config.control.planner_worker == "process" else ThreadRunner()
+        self.controller = Controller(config.planning, runner)
+        self.odometry = Odometry(config.motors.transmission.wheel_radius, robot.half_track, config.initial_pose_tuple,
+                                 max_wheel_speed=robot.wheel_speed_max)
         self.pose_history = PoseHistory()
         self.stale = StaleSensors(config.safety, camera_enabled=config.camera.enabled)
         self.pipeline: PerceptionPipeline | None = None
@@ -398,7 +400,7 @@ class Daemon:
         max_age = cfg.safety.encoders.max_age  # an old estimate is no measurement: skipped, NaN
         fresh = [w.encoder_age <= max_age for w in (ms.left, ms.right)]
         positions = [w.position if ok else None for w, ok in zip((ms.left, ms.right), fresh)]
-        self.odometry.update(positions[0], positions[1])
+        self.odometry.update(positions[0], positions[1], now)
         pose = self.odometry.pose
         self.pose_history.add(now, pose)
         wheel_speeds = np.array([_or_nan(w.velocity) if ok else math.nan for w, ok in zip((ms.left, ms.right), fresh)])

@@ -8,9 +8,10 @@ constant twist over the interval the pose follows the exact arc (robotd.planning
 initial pose (given in the map frame), so without localisation map = odom.
 
 Bad input never moves the pose: a missing or non-finite angle is counted and skipped (the
-next good reading continues from the last good one), and an implausible jump (more rolling than
-`max_step` in one update, e.g. an encoder reset after a controller reboot) re-baselines instead
-of teleporting the robot. `PoseHistory` keeps recent poses so that a camera frame can be placed
+next good reading continues from the last good one), and an implausible jump (a wheel rolling
+more than `max_step` plus twice its top speed times the time since the last reading, e.g. an
+encoder reset after a controller reboot) re-baselines instead of teleporting the robot; a late
+control cycle on a slow computer is not a jump. `PoseHistory` keeps recent poses so that a camera frame can be placed
 with the pose at its capture time.
 """
 
@@ -31,8 +32,9 @@ class Odometry:
     """Dead reckoning from wheel angles.
 
     wheel_radius [m]; half_track d [m] (half the distance between the wheels); initial_pose
-    (x [m], y [m], yaw [rad]) of the odom origin in the map frame; max_step: largest distance a
-    wheel may roll between two updates [m] before the reading counts as a jump.
+    (x [m], y [m], yaw [rad]) of the odom origin in the map frame; max_step [m] and
+    max_wheel_speed [m/s]: a wheel rolling more than max_step + 2 max_wheel_speed Δt between two
+    readings Δt apart counts as a jump.
     `counters`: updates, missing, non_finite, jumps, rebases.
     """
 
@@ -42,12 +44,15 @@ class Odometry:
         half_track: float,
         initial_pose: ArrayLike = (0.0, 0.0, 0.0),
         max_step: float = 0.5,
+        max_wheel_speed: float = 0.0,
     ) -> None:
-        if not (wheel_radius > 0 and half_track > 0 and max_step > 0):
-            raise ValueError("wheel_radius, half_track and max_step must be > 0")
+        if not (wheel_radius > 0 and half_track > 0 and max_step > 0 and max_wheel_speed >= 0):
+            raise ValueError("wheel_radius, half_track and max_step must be > 0, max_wheel_speed >= 0")
         self.wheel_radius = float(wheel_radius)
         self.half_track = float(half_track)
         self.max_step = float(max_step)
+        self.max_wheel_speed = float(max_wheel_speed)
+        self._last_t: float | None = None
         self.counters: Counter[str] = Counter()
         self._pose = np.zeros(3)
         self._last: FloatArray | None = None
@@ -73,8 +78,9 @@ class Odometry:
         self._last = None
         self.counters["rebases"] += 1
 
-    def update(self, left: float | None, right: float | None) -> bool:
-        """Integrate the wheel angles [rad] read now; True when the pose was advanced."""
+    def update(self, left: float | None, right: float | None, t: float | None = None) -> bool:
+        """Integrate the wheel angles [rad] read at time `t` [s] (None: no time allowance for the
+        jump test); True when the pose was advanced."""
         if left is None or right is None:
             self.counters["missing"] += 1
             return False
@@ -83,10 +89,12 @@ class Odometry:
             self.counters["non_finite"] += 1
             return False
         last, self._last = self._last, angles
+        last_t, self._last_t = self._last_t, t
         if last is None:
             return False
         rolled = self.wheel_radius * (angles - last)  # [m] per wheel
-        if float(np.max(np.abs(rolled))) > self.max_step:
+        elapsed = t - last_t if t is not None and last_t is not None else 0.0
+        if float(np.max(np.abs(rolled))) > self.max_step + 2.0 * self.max_wheel_speed * max(elapsed, 0.0):
             self.counters["jumps"] += 1
             return False
         ds = 0.5 * float(rolled[0] + rolled[1])

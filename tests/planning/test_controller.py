@@ -8,7 +8,7 @@ from robotd.planning.controller import Controller
 from robotd.planning.kinematics import body_points, integrate_arc, wheels_to_twist
 from robotd.planning.obstacles import ObstacleSet, min_pseudo_distance
 from robotd.planning.params import ControllerParams
-from robotd.planning.plan_runner import ThreadRunner
+from robotd.planning.plan_runner import ProcessRunner, ThreadRunner
 from robotd.planning.types import Goal, Observation
 
 TWO_CIRCLES = ObstacleSet.circles([[4.0, 2.2], [7.0, 3.8]], [0.6, 0.5])
@@ -106,21 +106,47 @@ def test_final_yaw_is_reached():
     assert abs((pose[2] - math.pi / 2 + math.pi) % (2 * math.pi) - math.pi) < 0.15
 
 
-def test_thread_runner_keeps_the_step_from_waiting():
-    runner = ThreadRunner()
+@pytest.mark.parametrize("make_runner", [ThreadRunner, ProcessRunner], ids=["thread", "process"])
+def test_a_worker_runner_keeps_the_step_from_waiting(make_runner) -> None:
+    runner = make_runner()
     try:
         ctl = Controller(ControllerParams(workspace=(0, 0, 12, 6)), runner=runner)
         obs = Observation(0.0, np.array([1.0, 3.0, 0.0]), np.zeros(2), TWO_CIRCLES, Goal(11.0, 3.0))
         first = ctl.step(obs)
         assert first.diagnostics.reason == "waiting for a global plan"
         assert first.wheel_speeds == pytest.approx([0, 0])
-        deadline = time.monotonic() + 20
+        deadline = time.monotonic() + 60
         while time.monotonic() < deadline and not len(ctl.global_path):
             time.sleep(0.05)
             cmd = ctl.step(obs)
         assert len(ctl.global_path) > 2 and cmd.status == "navigating" and cmd.diagnostics.replanned
     finally:
         runner.close()
+
+
+def test_the_process_runner_survives_a_dead_worker_and_close_stops_it() -> None:
+    runner = ProcessRunner()
+    try:
+        ctl = Controller(ControllerParams(workspace=(0, 0, 12, 6)), runner=runner)
+        obs = Observation(0.0, np.array([1.0, 3.0, 0.0]), np.zeros(2), TWO_CIRCLES, Goal(11.0, 3.0))
+        ctl.step(obs)
+        for process in list(runner._pool._processes.values()):  # the worker dies mid-plan
+            process.kill()
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not ctl.failures:
+            time.sleep(0.05)
+            ctl.step(obs)
+        assert ctl.failures, "a dead worker must count as a failed plan"
+        while time.monotonic() < deadline and not len(ctl.global_path):  # the retry gets a new worker
+            time.sleep(0.05)
+            ctl.step(Observation(obs.t + 2.0, obs.pose, obs.wheel_speeds, obs.obstacles, obs.goal))
+        assert len(ctl.global_path) > 2
+        workers = list(runner._pool._processes.values())
+    finally:
+        runner.close()
+    for process in workers:
+        process.join(10.0)
+        assert not process.is_alive(), process
 
 
 def test_diagnostics_serialise():

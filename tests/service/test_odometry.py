@@ -84,6 +84,15 @@ def test_a_jump_rebaselines_instead_of_teleporting() -> None:
     assert o.pose == pytest.approx([0.2, 0.0, 0.0])
 
 
+def test_a_late_reading_is_not_a_jump_when_the_wheels_could_roll_that_far() -> None:
+    o = Odometry(R, D, (0.0, 0.0, 0.0), max_step=0.5, max_wheel_speed=0.5)
+    o.update(0.0, 0.0, 10.0)
+    assert o.update(0.7 / R, 0.7 / R, 11.5)  # 0.7 m in a 1.5 s cycle of a slow computer: motion
+    assert o.pose == pytest.approx([0.7, 0.0, 0.0])
+    assert not o.update(0.7 / R + 2.0 / R, 0.7 / R + 2.0 / R, 11.6)  # 2 m in 0.1 s: a jump
+    assert o.counters["jumps"] == 1 and o.pose == pytest.approx([0.7, 0.0, 0.0])
+
+
 def test_rebase_after_a_driver_restart() -> None:
     o = _odo()
     o.update(0.1 / R, 0.1 / R)
