@@ -9,7 +9,9 @@ Model, per wheel (rim speed v [m/s], set-point u [m/s] clamped to ±wheel_speed_
     disturbance             v += d(t) · h, d an Ornstein-Uhlenbeck acceleration [m/s^2]
                             (std disturbance_std, correlation time disturbance_correlation_time):
                             the paper's random, time-varying external interference
-    holding                 a wheel commanded to 0 that turns slower than holding_speed stops
+    holding                 a wheel commanded to 0 whose response (before the disturbance) is
+                            slower than holding_speed stops: static friction holds a standing
+                            wheel against the disturbance, whatever the substep h
 
 The ground moves with v_ground = v (1 - s), s an optional OU slip ratio per wheel (std slip_std);
 the encoders see the rim speed v, plus optional white noise (encoder_noise_std) when read.
@@ -105,8 +107,9 @@ class DriveState:
         self.disturbance = _ou_step(
             self.disturbance, p.disturbance_std, p.disturbance_correlation_time, h, self._disturbance_rng
         )
-        after = before + self.wheel_increment(setpoints, h) + self.disturbance * h
-        hold = (np.abs(setpoints) < 1e-9) & (np.abs(after) < p.holding_speed)
+        driven = before + self.wheel_increment(setpoints, h)
+        after = driven + self.disturbance * h
+        hold = (np.abs(setpoints) < 1e-9) & (np.abs(driven) < p.holding_speed)
         after[hold] = 0.0
         self.wheel_speeds = after
         self.wheel_angles = self.wheel_angles + 0.5 * (before + after) * h / self.robot.wheel_radius

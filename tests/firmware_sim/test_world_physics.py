@@ -120,3 +120,14 @@ def test_bad_steps_are_counted_not_raised() -> None:
 def test_physics_params_reject_unknown_keys() -> None:
     with pytest.raises(ValueError, match="wheel_tau"):
         PhysicsParams(wheel_tau=0.1)  # type: ignore[call-arg]
+
+
+@pytest.mark.parametrize("substep", [0.01, 0.05])
+def test_a_standing_wheel_commanded_to_zero_is_held_against_the_disturbance(substep: float) -> None:
+    """Static friction: an idle robot does not creep under the wheel disturbance (a coarse
+    substep used to let each substep's disturbance kick exceed the holding speed)."""
+    w = world(physics=PhysicsParams(substep=substep, disturbance_std=0.3))
+    start = w.robot_pose.copy()
+    w.step(30.0, [0.0, 0.0])
+    assert w.robot_pose == pytest.approx(start, abs=1e-9)
+    assert w.wheel_speeds == pytest.approx([0.0, 0.0])

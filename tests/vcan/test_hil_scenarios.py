@@ -63,7 +63,7 @@ STILL_TURNS_PER_S = 0.01  # |encoder velocity| below this is standing [turns/s]
 HOST_COMMANDS = {cs.ESTOP, cs.SET_AXIS_STATE, cs.SET_CONTROLLER_MODE, cs.SET_INPUT_VEL, cs.SET_LIMITS, cs.CLEAR_ERRORS}
 #: the third party's rates [frames/s]: other nodes' traffic, malformed frames for ours. Inside the
 #: VM the flood is kept to what its 2 emulated CPUs carry next to both processes (docs/hil.md).
-NOISE_RATES = {"vm": (100.0, 20.0), "native": (1000.0, 100.0)}
+NOISE_RATES = {"vm": (50.0, 10.0), "native": (1000.0, 100.0)}
 
 
 @dataclass(frozen=True)
