@@ -4,8 +4,9 @@ Frames are read on the asyncio loop: on buses with a file descriptor (socketcan)
 ``loop.add_reader`` callback that takes every frame waiting at each wake-up (python-can's
 `can.Notifier` takes one per wake-up, so a control loop that runs late and yields once between
 cycles would fall ever further behind the bus and see live nodes as silent); otherwise by a
-`can.Notifier` whose reader thread hands frames to the loop. Every received frame goes through `hal.motors.odrive_protocol.decode`; anything
-that is not a valid device message for our two nodes is counted in `health` and dropped:
+`can.Notifier` whose reader thread hands frames to the loop. Every received frame goes through
+`hal.motors.odrive_protocol.decode`; anything that is not a valid device message for our two
+nodes is counted in `health` and dropped:
 
 =========================  ====================================================================
 counter                    what
