@@ -58,6 +58,7 @@ class BenchRates:
     heartbeat_period: float
     encoder_period: float
     axis_watchdog: float
+    max_lateness: float  # control.max_lateness [periods]: later cycles are skipped
 
     @property
     def heartbeat_timeout(self) -> float:
@@ -72,8 +73,10 @@ class BenchRates:
 #: slower, two emulated CPUs shared by robotd, firmware-sim, the test and the logger) one control
 #: cycle takes ~0.4 s, so the VM is configured as the slow robot computer it stands in for.
 BENCH_RATES = {
-    "native": BenchRates(control_rate_hz=10.0, heartbeat_period=0.1, encoder_period=0.01, axis_watchdog=0.5),
-    "vm": BenchRates(control_rate_hz=2.0, heartbeat_period=0.25, encoder_period=0.05, axis_watchdog=1.5),
+    "native": BenchRates(control_rate_hz=10.0, heartbeat_period=0.1, encoder_period=0.01, axis_watchdog=0.5,
+                         max_lateness=0.5),
+    "vm": BenchRates(control_rate_hz=2.0, heartbeat_period=0.25, encoder_period=0.05, axis_watchdog=1.5,
+                     max_lateness=2.0),
 }
 
 
@@ -102,6 +105,7 @@ def render_robotd_config(
         "@ZENOH_CONNECT@": zenoh_connect,
         "@RATE_HZ@": f"{rates.control_rate_hz:g}",
         "@HEARTBEAT_TIMEOUT@": f"{rates.heartbeat_timeout:g}",
+        "@MAX_LATENESS@": f"{rates.max_lateness:g}",
     }.items():
         text = text.replace(token, _toml_string_safe(value, token))
     leftover = [tok for line in text.splitlines() for tok in re.findall(r"@[A-Z_]+@", line.split("#", 1)[0])]
