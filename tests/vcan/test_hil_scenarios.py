@@ -50,7 +50,7 @@ from .hil_processes import (
 )
 from .zenoh_watch import ZenohWatch, component
 
-pytestmark = [pytest.mark.vcan, pytest.mark.timeout(1500)]
+pytestmark = [pytest.mark.vcan, pytest.mark.hil, pytest.mark.timeout(1500)]
 
 START = (1.5, 4.0)  # [m] the start of hil_field.toml
 EAST = (9.5, 4.0)  # [m] its goal, past its obstacle
