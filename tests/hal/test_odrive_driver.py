@@ -164,13 +164,12 @@ def test_watchdog_expiry_when_commands_stop_and_recovery(rig: Rig) -> None:
         try:
             await drive(driver, 0.2, 0.2, 0.3)
             assert driver.state().health["fault"] is None
-            await eventually(
-                lambda: "WATCHDOG_TIMER_EXPIRED" in driver.state().left.axis_errors,
+            await eventually(  # each axis reports it in its own heartbeat: wait for both
+                lambda: all("WATCHDOG_TIMER_EXPIRED" in w.axis_errors for w in (driver.state().left, driver.state().right)),
                 "watchdog expiry after commands stop",
             )
             state = driver.state()
-            assert "WATCHDOG_TIMER_EXPIRED" in state.right.axis_errors
-            assert state.left.axis_state == "IDLE"
+            assert state.left.axis_state == "IDLE" and state.right.axis_state == "IDLE"
             assert state.health["state"] == "fault" and "WATCHDOG_TIMER_EXPIRED" in state.health["fault"]
             assert driver.lifecycle == "active"  # the driver did not disarm: the device did
             await driver.clear_and_activate()
