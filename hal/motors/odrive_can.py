@@ -246,9 +246,9 @@ class OdriveCanMotors(MotorDriver):
     def _drain_bus(self) -> None:
         """The bus's socket is readable: handle every frame waiting (bounded), not just one."""
         bus = self._bus
+        if bus is None:
+            return
         for _ in range(_MAX_FRAMES_PER_WAKEUP):
-            if bus is None:
-                return
             try:
                 frame = bus.recv(0.0)
             except can.CanError as exc:

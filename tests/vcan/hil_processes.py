@@ -71,7 +71,8 @@ class BenchRates:
 
 #: natively: the ODrive defaults and the shipped 10 Hz. Inside the VM without KVM (Python ~30-50x
 #: slower, two emulated CPUs shared by robotd, firmware-sim, the test and the logger) one control
-#: cycle takes ~0.4 s, so the VM is configured as the slow robot computer it stands in for.
+#: cycle takes 0.15-0.43 s at the median, so the VM is configured as the slow robot computer it
+#: stands in for.
 BENCH_RATES = {
     "native": BenchRates(control_rate_hz=10.0, heartbeat_period=0.1, encoder_period=0.01, axis_watchdog=0.5,
                          max_lateness=0.5),
