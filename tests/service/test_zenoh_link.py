@@ -116,10 +116,11 @@ def test_dicts_are_validated_and_bad_messages_are_counted_not_raised(
         assert pub.publish("state", {**good, "cycle": 99})
         assert pub.flush()
         stats = pub.stats()
+        # still subscribed while waiting: a put flushed here may reach the subscriber a little later
+        assert wait_until(lambda: inbox.by_key["robot/r1/state"][-1][0]["cycle"] == 99)
     sub.undeclare()
     assert stats["invalid"] == 4
     assert stats["published"] == before + 1
-    assert wait_until(lambda: inbox.by_key["robot/r1/state"][-1][0]["cycle"] == 99)
     assert all(_is_the_good_state(b) for b, _ in inbox.by_key["robot/r1/state"])
 
 
