@@ -5,10 +5,16 @@ from the network reaches the daemon unchecked: the payload must be a JSON object
 command's model (``messages.COMMANDS``), every number finite, no unknown fields, and a goal must lie
 inside the configured workspace. A bad command is never an exception: ``validate_command``
 returns a rejected ``Decision`` whose reason names the field and what was expected.
+
+``stop`` and ``estop`` are the exception: they act on the key alone, like a safety device. Whatever
+their body (empty, garbage, non-UTF-8, wrong types, too large) they are always an
+``OperatorCommand``; a body that does not validate only sets ``malformed`` (what was wrong), which
+the daemon reports in the reply and in an event. Their ``reason`` is used when it is readable.
 """
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
 
@@ -73,11 +79,20 @@ class GoalPolicy(BaseModel):
 
 @dataclass(frozen=True)
 class OperatorCommand:
-    """A validated command. name: goal | stop | resume | estop; goal set only for ``goal``."""
+    """A validated command. name: goal | stop | resume | estop; goal set only for ``goal``.
+
+    note: the operator's reason; malformed: for stop / estop, why the body did not validate
+    ("" when it did): the command still acts.
+    """
 
     name: str
     goal: Goal | None = None
     note: str = ""
+    malformed: str = ""
+
+
+#: Commands that act on the key alone: a bad body is reported, never a reason to refuse.
+SAFETY_COMMANDS = frozenset({"stop", "estop"})
 
 
 @dataclass(frozen=True)
@@ -135,8 +150,29 @@ def parse_command(name: str, payload: bytes | str | None) -> BaseModel | Decisio
         return Decision.reject(_describe_errors(exc))
 
 
+def _safety_command(name: str, payload: bytes | str | None) -> OperatorCommand:
+    """stop / estop from any body: the reason if one can be read, and what was malformed."""
+    parsed = parse_command(name, payload)
+    if not isinstance(parsed, Decision):
+        return OperatorCommand(name, note=getattr(parsed, "reason", ""))
+    note = ""
+    raw = payload.encode(errors="replace") if isinstance(payload, str) else (payload or b"")
+    if len(raw) <= MAX_PAYLOAD_BYTES:  # salvage a readable reason from a body with other faults
+        try:
+            data = json.loads(raw)
+        except (ValueError, RecursionError):
+            data = None
+        if isinstance(data, dict) and isinstance(data.get("reason"), str):
+            note = "".join(c for c in data["reason"][:200] if c.isprintable())
+    return OperatorCommand(name, note=note, malformed=f"body malformed ({parsed.reason[:300]}); ignored")
+
+
 def validate_command(name: str, payload: bytes | str | None, policy: GoalPolicy) -> OperatorCommand | Decision:
-    """Parse and check one command; an ``OperatorCommand`` for the daemon or a rejected ``Decision``."""
+    """Parse and check one command; an ``OperatorCommand`` for the daemon or a rejected ``Decision``.
+
+    stop and estop always give an ``OperatorCommand`` (``malformed`` says what was wrong)."""
+    if name in SAFETY_COMMANDS:
+        return _safety_command(name, payload)
     parsed = parse_command(name, payload)
     if isinstance(parsed, Decision):
         return parsed

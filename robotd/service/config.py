@@ -112,6 +112,17 @@ class SafetyConfig(_Section):
     camera: StalePolicy = StalePolicy(max_age=1.0, action="slow", speed_cap=0.25)
     encoders: StalePolicy = StalePolicy(max_age=0.3, action="stop", speed_cap=0.0)
     motor_fault: MotorFaultPolicy = MotorFaultPolicy()
+    state_dir: str | None = Field(
+        None, min_length=1, max_length=4096,
+        description="where the e-stop latch and the run marker persist; unset: $STATE_DIRECTORY (systemd"
+        " StateDirectory=), else $XDG_STATE_HOME/robotd, else ~/.local/state/robotd",
+    )
+    after_unclean_exit: Literal["disarmed", "continue"] = Field(
+        "disarmed",
+        description="after a previous run that did not stop cleanly (crash, SIGKILL, watchdog restart): disarmed:"
+        " come up idle, the configured goal and activate=at_start not applied until cmd/goal or cmd/resume;"
+        " continue: start as usual. A persisted e-stop always holds, whatever this says",
+    )
 
 
 class ControlConfig(_Section):
@@ -132,6 +143,11 @@ class ControlConfig(_Section):
         2.0, ge=0, description="before READY, wait this long for first data from every sensor [s] (not fatal)"
     )
     shutdown_timeout: float = Field(0.6, gt=0, description="how long stopping may wait for the axes to go IDLE [s]")
+    max_failed_cycles: int = Field(
+        10, ge=1, le=10_000,
+        description="after this many consecutive failed cycles (an exception) robotd stops the wheels and exits"
+        " with status 7 so that systemd restarts it",
+    )
     planner_worker: Literal["process", "thread"] = Field(
         "process", description="where global plans run: a worker process (no GIL shared with the loop) or a thread"
     )

@@ -19,6 +19,17 @@ watchdog ping only when the cycle met its deadline. Nothing on the loop blocks: 
 MCAP recorder work in the publisher's thread, the camera in its reader thread, commands are
 decided on the loop through `loop_handler` but applied without awaiting anything.
 
+E-stop (robotd.service.safety_state): an e-stop from cmd/estop, from the axes' ESTOP_REQUESTED
+(an Estop frame from another bus node) or found persisted at start-up is latched in the state
+directory before it is reported; only cmd/resume releases it. The command server engages the
+latch from its own thread, so an e-stop holds even when the loop is late; the next cycle sends
+Estop to the axes. A run marker in the state directory tells a restart after an unclean exit:
+robotd then comes up disarmed (``safety.after_unclean_exit``) and says why.
+
+Failed cycles: a cycle that raises is a missed deadline (no WATCHDOG=1); after
+``control.max_failed_cycles`` consecutive failures robotd stops the wheels, reports
+``cycle_failures`` and exits with `EXIT_CYCLE_FAILURES` so that systemd restarts it.
+
 Frames: odom (REP-105) starting at ``initial_pose`` of the map frame, so map = odom; SI units;
 wheel speeds are rim speeds [m/s], [left, right].
 """
@@ -60,6 +71,7 @@ from .messages import CommandReply, ObstaclesMsg, PlanMsg, now_ns
 from .motor_supervisor import MotorSupervisor
 from .odometry import Odometry, PoseHistory
 from .safety import Limits, StaleSensors, shape_command
+from .safety_state import EstopSource, SafetyState, resolve_state_dir
 from .sdnotify import Notifier, Watchdog
 from .summary import RunSummary
 
@@ -67,6 +79,10 @@ log = logging.getLogger("robotd")
 
 _STILL = 0.02  # |wheel speed| below this counts as standing [m/s]
 _SEVERITY_LEVEL = {"info": logging.INFO, "warning": logging.WARNING, "error": logging.ERROR}
+
+
+#: exit status of robotd when control cycles kept failing (systemd restarts it: Restart=on-failure)
+EXIT_CYCLE_FAILURES = 7
 
 
 class StartupError(RuntimeError):
@@ -119,6 +135,11 @@ class Daemon:
                                  max_wheel_speed=robot.wheel_speed_max)
         self.pose_history = PoseHistory()
         self.stale = StaleSensors(config.safety, camera_enabled=config.camera.enabled)
+        self.safety_state = SafetyState(resolve_state_dir(config.safety.state_dir))
+        self.restart_hold = ""  # why robotd came up disarmed after an unclean exit ("" : it did not)
+        self.exit_code = 0  # non-zero: the daemon gave up (EXIT_CYCLE_FAILURES)
+        self.failed_cycles = 0  # consecutive
+        self._stop_pending = ""  # a cmd/stop taken by the command server thread, applied by the loop
         self.pipeline: PerceptionPipeline | None = None
         # what the robot is asked to do
         self.goal: Goal | None = None
@@ -168,30 +189,39 @@ class Daemon:
 
     def decide(self, command: OperatorCommand) -> Decision:
         """An operator command, validated by the command server; runs on the loop, never blocks."""
+        note = f"; note: {command.malformed}" if command.malformed else ""
+        if command.name == "estop":
+            self.estop(command.note or "cmd/estop", malformed=command.malformed)
+            if self.motors is None or not self.ready.is_set():
+                return Decision.accept(f"e-stop latched (persisted) until cmd/resume; applied when the motors are up{note}")
+            return Decision.accept(f"e-stop latched until cmd/resume{note}")
+        if command.name == "stop":
+            self.stop_motion(command.note or "cmd/stop", malformed=command.malformed)
+            return Decision.accept(f"stopping; goal dropped{note}")
         if self.motors is None or not self.ready.is_set():
             return Decision.reject("robotd is starting up (HAL not configured yet); try again")
-        if self._stop.is_set() and command.name != "estop":
+        if self._stop.is_set():
             return Decision.reject("robotd is shutting down")
         if command.name == "goal" and command.goal is not None:
-            if self.motors.estopped:
+            if self.motors.estopped or self.safety_state.latched:
                 return Decision.reject("e-stop latched: send cmd/resume first")
             if self.motors.latched:
                 return Decision.reject(f"motor fault latched ({self.motors.fault or 'attempts exhausted'}): send cmd/resume first")
+            self._end_restart_hold("cmd/goal")
             self.set_goal(command.goal, source="cmd/goal")
             g = command.goal
             return Decision.accept(f"driving to ({g.x:g}, {g.y:g})")
-        if command.name == "stop":
-            self.stop_motion(command.note or "cmd/stop")
-            return Decision.accept("stopping; goal dropped")
-        if command.name == "estop":
-            self.estop(command.note or "cmd/estop")
-            return Decision.accept("e-stop latched until cmd/resume")
         if command.name == "resume":
-            if self.motors.estopped or self.motors.latched:
-                what = "e-stop" if self.motors.estopped else "motor fault latch"
+            if self.motors.estopped or self.motors.latched or self.safety_state.latched:
+                what = "e-stop" if self.motors.estopped or self.safety_state.latched else "motor fault latch"
+                self.safety_state.release()
                 self.motors.resume()
+                self._end_restart_hold("cmd/resume")
                 self._event("resumed", f"{what} released ({command.note or 'cmd/resume'}); idle until a goal")
                 return Decision.accept(f"{what} released; idle until a goal")
+            if self.restart_hold:
+                self._end_restart_hold("cmd/resume")
+                return Decision.accept("restart hold released; idle until a goal")
             return Decision.accept("nothing to resume")
         return Decision.reject(f"unknown command {command.name!r}")
 
@@ -208,29 +238,54 @@ class Daemon:
             data={"x": goal.x, "y": goal.y, "yaw": goal.yaw, "tolerance": goal.tolerance, "source": source},
         )
 
-    def stop_motion(self, reason: str) -> None:
-        """Brake to a stop and drop the goal (cmd/stop)."""
+    def stop_motion(self, reason: str, malformed: str = "") -> None:
+        """Brake to a stop and drop the goal (cmd/stop); malformed: what was wrong with its body."""
         self.goal = None
         self.stopped_reason = reason
-        self._event("stopped", f"stopped: {reason}; goal dropped", "warning", {"reason": reason})
+        self._stop_pending = ""
+        text = f"stopped: {reason}; goal dropped" + (f" (cmd/stop {malformed})" if malformed else "")
+        self._event("stopped", text, "warning", {"reason": reason, "malformed": malformed or None})
 
-    def estop(self, reason: str) -> None:
-        """Emergency stop: Estop to the axes now, goal dropped, latched until resume."""
-        assert self.motors is not None
-        self.motors.estop()
+    def estop(self, reason: str, malformed: str = "", source: EstopSource = EstopSource.OPERATOR) -> None:
+        """Emergency stop: latched and persisted, Estop to the axes now, goal dropped, until resume.
+
+        Safe before the motors exist (start-up): the latch is applied when they are configured."""
+        self.safety_state.engage(reason, source)
+        self._apply_latch()
+        text = f"e-stop ({source}): {reason}; latched until cmd/resume" + (f" (cmd/estop {malformed})" if malformed else "")
+        self._event("estop", text, "error", {"reason": reason, "source": str(source), "malformed": malformed or None,
+                                             "persisted": self.safety_state.write_errors == 0})
+
+    def on_safety_command(self, command: OperatorCommand) -> None:
+        """Command server thread, before the loop decides: latch an e-stop / note a stop at once."""
+        if command.name == "estop":
+            self.safety_state.engage(command.note or "cmd/estop", EstopSource.OPERATOR)
+        elif command.name == "stop":
+            self._stop_pending = command.note or "cmd/stop"
+
+    def _apply_latch(self) -> None:
+        """Make the motors and the goal follow the persisted latch (idempotent)."""
         self.goal = None
         self.last_command = np.zeros(2)
-        self._event("estop", f"e-stop: {reason}; latched until cmd/resume", "error", {"reason": reason})
+        if self.motors is not None and not self.motors.estopped:
+            self.motors.estop()
+
+    def _end_restart_hold(self, by: str) -> None:
+        if self.restart_hold:
+            log.info("restart hold released by %s", by)
+            self.restart_hold = ""
 
     # ================================================================== start-up
     async def _start(self) -> None:
         cfg = self.config
         log.info("robotd starting: robot %s, config validated", cfg.robot_id)
+        self._open_safety_state()
         motors_cfg, us_cfg, cam_cfg = cfg.motors, cfg.ultrasonic, cfg.camera.driver_config() if cfg.camera.enabled else None
         if cfg.sim.enabled:
             motors_cfg, us_cfg, cam_cfg = await self._start_sim()
         await self._open_zenoh()
         self._event("started", f"robotd started (sim {'on: ' + cfg.sim.scenario if cfg.sim.enabled else 'off'})")
+        self._report_restart_state()
 
         self.motors = MotorSupervisor(
             lambda: create_motor_driver(motors_cfg),
@@ -243,6 +298,8 @@ class Daemon:
             await self.motors.configure()
         except MotorError as exc:
             raise StartupError(f"motors: {exc}") from exc
+        if self.safety_state.latched:
+            self._apply_latch()
         self.ultrasonic = UltrasonicDriver(us_cfg)
         self.ultrasonic.start()
         self.pipeline = PerceptionPipeline(cfg.perception.pipeline_params(), us_cfg.sensors)
@@ -263,10 +320,40 @@ class Daemon:
         self._event("ready", "HAL configured: motors, ultrasonic" + (", camera" if self.camera else "") + "; READY")
         if self.timeout is None and cfg.sim.enabled and self.until_goal:
             self.timeout = cfg.sim.time_limit or float(load_sim_scenario(cfg.sim).time_limit)
-        if cfg.goal is not None:
+        if cfg.goal is not None and not self.safety_state.latched and not self.restart_hold:
             g = cfg.goal
             assert g.tolerance is not None
             self.set_goal(Goal(g.x, g.y, g.yaw, g.tolerance), source="config")
+
+    def _open_safety_state(self) -> None:
+        """Read the latch and the run marker the previous run left; write ours."""
+        st = self.safety_state
+        try:
+            st.open()
+        except OSError as exc:
+            raise StartupError(f"safety.state_dir {st.directory}: cannot use it for the e-stop latch: {exc}") from exc
+        st.mark_running()
+        if st.write_errors:
+            raise StartupError(f"safety.state_dir {st.directory}: cannot write the run marker: {st.last_write_error}")
+        if st.previous_unclean and self.config.safety.after_unclean_exit == "disarmed":
+            self.restart_hold = "the previous run did not stop cleanly"
+            started = st.previous_run.get("started_ns")
+            if isinstance(started, int):
+                self.restart_hold += f" (pid {st.previous_run.get('pid')}, started {(time.time_ns() - started) / 1e9:.0f} s ago)"
+        log.info("safety state in %s: e-stop %s; previous run %s", st.directory,
+                 "LATCHED" if st.latched else "released", "unclean" if st.previous_unclean else "clean or none")
+
+    def _report_restart_state(self) -> None:
+        st = self.safety_state
+        if st.latch is not None:
+            latch = st.latch
+            self._event("estop", f"e-stop latched before this start ({latch.source}: {latch.reason}); holding until"
+                        " cmd/resume", "error", {"reason": latch.reason, "source": str(EstopSource.PERSISTED),
+                                                 "latched_source": str(latch.source), "stamp_ns": latch.stamp_ns})
+        if self.restart_hold:
+            self._event("restart_hold", f"restarted after an unclean exit: {self.restart_hold}; disarmed, the"
+                        " configured goal is not driven until cmd/goal or cmd/resume", "warning",
+                        {"reason": self.restart_hold})
 
     async def _start_sim(self) -> tuple[MotorsConfig, UltrasonicConfig, Any]:
         from firmware_sim.rig import SimRig, SimRigConfig, parse_fault
@@ -324,6 +411,7 @@ class Daemon:
                 enabled=cfg.zenoh.commands_enabled,
                 timeout=cfg.zenoh.command_timeout,
                 on_reply=self._on_reply,
+                on_safety=self.on_safety_command,
             )
         )
         where = cfg.zenoh.listen if cfg.zenoh.mode == "peer" else cfg.zenoh.routers
@@ -359,8 +447,10 @@ class Daemon:
             started = loop.time()
             step_ms = self._cycle_safely(started)
             ended = loop.time()
-            record = self.stats.record(slot, started, ended, step_ms)
-            self.watchdog.cycle(ended, on_time=not record.deadline_missed)
+            record = self.stats.record(slot, started, ended, step_ms or 0.0)
+            self.watchdog.cycle(ended, on_time=step_ms is not None and not record.deadline_missed)
+            if step_ms is None:
+                self._cycle_failed()
             self.stats.skipped(schedule.advance(loop.time()))
             self._verdict(ended)
             # Yield twice: in the next loop iteration this task resumes before the I/O callbacks
@@ -369,10 +459,23 @@ class Daemon:
             await asyncio.sleep(0)
             await asyncio.sleep(0)
 
-    def _cycle_safely(self, now: float) -> float:
+    def _cycle_failed(self) -> None:
+        """One more failed cycle in a row; at control.max_failed_cycles stop and exit non-zero."""
+        limit = self.config.control.max_failed_cycles
+        if self.failed_cycles < limit or self.exit_code:
+            return
+        self.exit_code = EXIT_CYCLE_FAILURES
+        self._event("cycle_failures", f"{self.failed_cycles} control cycles in a row failed; wheels stopped, exiting"
+                    f" with status {EXIT_CYCLE_FAILURES} for a restart", "error",
+                    {"failed_cycles": self.failed_cycles, "exit_code": EXIT_CYCLE_FAILURES})
+        self.request_stop(f"{self.failed_cycles} consecutive failed control cycles")
+
+    def _cycle_safely(self, now: float) -> float | None:
+        """The cycle's planner step time [ms], or None when it failed (wheels commanded to zero)."""
         try:
-            return self._cycle(now)
+            step_ms = self._cycle(now)
         except Exception:  # never die of a bad cycle: stop the wheels, count, go on
+            self.failed_cycles += 1
             self.counters["cycle_errors"] += 1
             if self._error_logged < 10:
                 self._error_logged += 1
@@ -381,7 +484,9 @@ class Daemon:
             if self.motors is not None:
                 with contextlib.suppress(Exception):
                     self.motors.send(0.0, 0.0)
-            return 0.0
+            return None
+        self.failed_cycles = 0
+        return step_ms
 
     def _cycle(self, now: float) -> float:
         assert self.motors is not None and self.ultrasonic is not None and self.pipeline is not None
@@ -411,6 +516,10 @@ class Daemon:
         self.last_obstacles = obstacles
 
         # ---- safety
+        if self._stop_pending:
+            self.stop_motion(self._stop_pending)
+        if self.safety_state.latched and not self.motors.estopped:
+            self._apply_latch()  # engaged from the command server thread
         limits = Limits()
         us_ages = {name: port.health.age(now) for name, port in self.ultrasonic.ports.items()}
         cam_age = self.camera.health.age(now) if self.camera is not None else None
@@ -418,16 +527,20 @@ class Daemon:
         for change in self.stale.evaluate(us_ages, cam_age, encoder_age, limits):
             self._stale_event(change)
         driving = self.goal is not None and not self.goal_reached and not self.unreachable_reason
-        want_armed = not self.motors.estopped and (driving or cfg.control.activate == "at_start")
+        at_start = cfg.control.activate == "at_start" and not self.restart_hold
+        want_armed = not self.motors.estopped and not self.safety_state.latched and (driving or at_start)
         still = bool(np.all(np.nan_to_num(np.abs(wheel_speeds)) < _STILL) and np.all(np.abs(self.last_command) < 1e-3))
         self.motors.update(now, ms, want_armed=want_armed, wheels_still=still)
-        if self.motors.estopped:
+        if self.motors.axis_estop and not self.safety_state.latched:  # the axes' own ESTOP_REQUESTED
+            self.safety_state.engage(self.motors.axis_estop, EstopSource.BUS)
+            self._apply_latch()
+        if self.motors.estopped or self.safety_state.latched:
             limits.stop("e-stop latched")
         elif self.motors.fault or self.motors.latched:
             limits.stop(f"motor fault: {self.motors.fault or 'latched'}")
 
         # ---- decide
-        goal = None if self.motors.estopped else self.goal
+        goal = None if self.motors.estopped or self.safety_state.latched else self.goal
         cmd = self.controller.step(Observation(now, pose, wheel_speeds, obstacles, goal))
         self._follow(cmd)
         max_delta = cfg.planning.robot.wheel_accel_max * cfg.control.period
@@ -461,11 +574,15 @@ class Daemon:
 
     def _mode(self, cmd: Command, limits: Limits) -> tuple[str, str]:
         assert self.motors is not None
-        if self.motors.estopped:
-            return "estop", "e-stop latched: send cmd/resume"
+        if self.motors.estopped or self.safety_state.latched:
+            latch = self.safety_state.latch
+            return "estop", f"e-stop latched ({latch.source}: {latch.reason}): send cmd/resume" if latch else \
+                "e-stop latched: send cmd/resume"
         if self.motors.fault or self.motors.latched:
             return "fault", f"motors: {self.motors.fault or 'fault latched: send cmd/resume'}"
         if self.goal is None:
+            if self.restart_hold:
+                return "idle", f"disarmed after a restart: {self.restart_hold}; send cmd/goal or cmd/resume"
             return ("stopped", self.stopped_reason) if self.stopped_reason else ("idle", "")
         if self.unreachable_reason:
             return "unreachable", self.unreachable_reason
@@ -637,7 +754,19 @@ class Daemon:
         if self.rig is not None:
             with contextlib.suppress(Exception):
                 await asyncio.to_thread(self.rig.stop)
+        if self._clean_exit():
+            self.safety_state.mark_clean_exit()
         self.notifier.close()
+
+    def _clean_exit(self) -> bool:
+        """A stop that leaves nothing to distrust: asked for (signal, --until-goal), not giving up.
+
+        A failed start-up keeps the previous run's verdict (an unclean run stays unclean)."""
+        if self.exit_code:
+            return False
+        if self.ready.is_set():
+            return bool(self._stop_reason)
+        return not self.safety_state.previous_unclean
 
     def _closers(self) -> list[Callable[[], None]]:
         """Blocking close calls, run off the loop in parallel, in dependency order within each."""

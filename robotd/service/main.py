@@ -7,7 +7,8 @@
 Exit status: 0 clean stop (or goal reached with --until-goal); 2 bad configuration or usage (one
 line on stderr naming the key, the value and what was expected); 1 the daemon could not start
 (zenoh, motors, simulator); with --until-goal 3 unreachable, 4 collision (sim), 5 timeout,
-6 interrupted by a signal. Logs go to stderr, one line per event (journald adds the time).
+6 interrupted by a signal; 7 control cycles kept failing
+(``control.max_failed_cycles`` in a row: wheels stopped, exit so that systemd restarts robotd). Logs go to stderr, one line per event (journald adds the time).
 """
 
 from __future__ import annotations
@@ -94,6 +95,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             Path(args.summary_json).write_text(summary.to_json() + "\n", encoding="utf-8")
         except OSError as exc:
             print(f"robotd: cannot write {args.summary_json}: {exc}", file=sys.stderr)
+    if daemon.exit_code:
+        return daemon.exit_code
     return summary.exit_code if args.until_goal else 0
 
 

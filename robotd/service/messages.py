@@ -45,6 +45,9 @@ EventKind = Literal[
     "sensor_stale",
     "sensor_recovered",
     "command_rejected",
+    "restart_hold",
+    "cycle_failures",
+    "insecure",
     "shutdown",
 ]
 

@@ -19,7 +19,10 @@ A latched fault holds the robot until `resume()` (cmd/resume).
 
 E-stop (`estop()`): cancels any transition, sends Estop to both axes (they disarm with
 ESTOP_REQUESTED, which is then expected and not a fault) and latches until `resume()`; the
-next arming goes through `clear_and_activate`.
+next arming goes through `clear_and_activate`. An ``ESTOP_REQUESTED`` the supervisor did not
+cause (an Estop frame from another bus node, the axis' own) is never treated as a fault to
+recover from: it latches the same e-stop (`estopped`, `axis_estop` says why, reported once as
+event ``estop``) and nothing clears it on the axes until `resume()` and the next arming.
 """
 
 from __future__ import annotations
@@ -38,6 +41,8 @@ from .config import MotorFaultPolicy
 from .safety import MotorFaultMonitor
 
 log = logging.getLogger("robotd.motors")
+
+_ESTOP = "ESTOP_REQUESTED"
 
 Report = Callable[[str, str, str, dict[str, Any]], None]
 """report(kind, message, severity, data): an event for the telemetry and the log."""
@@ -67,6 +72,7 @@ class MotorSupervisor:
         self.fault = ""
         self.latched = False
         self.estopped = False
+        self.axis_estop = ""
         self.attempts = 0
         self.counters: Counter[str] = Counter()
         self._arm_error = ""
@@ -114,6 +120,7 @@ class MotorSupervisor:
     # ------------------------------------------------------------------ every cycle
     def update(self, now: float, state: MotorsState, *, want_armed: bool, wheels_still: bool) -> None:
         """Track faults and start the transition the situation needs (at most one at a time)."""
+        self._check_axis_estop(state)
         reason, comm_ok, lost = self.monitor.evaluate(state, transitioning=self.busy, expected_errors=self._expected_errors)
         if self._arm_error:
             reason = f"{reason}; {self._arm_error}" if reason else self._arm_error
@@ -151,7 +158,7 @@ class MotorSupervisor:
         if self._task is not None:
             self._task.cancel()
         self.estopped = True
-        self._expected_errors = {"ESTOP_REQUESTED"}
+        self._expected_errors = {_ESTOP}
         self.counters["estops"] += 1
         try:
             self.driver.estop()
@@ -162,9 +169,24 @@ class MotorSupervisor:
     def resume(self) -> None:
         """Release a latched e-stop or fault; re-arming happens when motion is wanted."""
         self.estopped = False
+        self.axis_estop = ""
         self.latched = False
         self.attempts = 0
         self._next_attempt = 0.0
+
+    def _check_axis_estop(self, state: MotorsState) -> None:
+        """An ESTOP_REQUESTED nobody here asked for latches the e-stop (never a recoverable fault)."""
+        if _ESTOP in self._expected_errors:
+            return
+        nodes = [f"{name} (node {w.node_id})" for name, w in (("left", state.left), ("right", state.right))
+                 if _ESTOP in w.axis_errors]
+        if not nodes:
+            return
+        self.axis_estop = f"the axes report ESTOP_REQUESTED: {', '.join(nodes)}"
+        self.counters["axis_estops"] += 1
+        self.estop()
+        self._report("estop", f"motors: {self.axis_estop}; e-stop latched until cmd/resume", "error",
+                     {"component": "motors", "source": "bus", "reason": self.axis_estop})
 
     # ------------------------------------------------------------------ internals
     def _track(self, now: float, reason: str, comm_ok: bool, lost: bool) -> None:

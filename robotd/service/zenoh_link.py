@@ -35,7 +35,7 @@ from typing import Any
 import zenoh
 from pydantic import BaseModel, ValidationError
 
-from .commands import Decision, GoalPolicy, OperatorCommand, make_reply, validate_command
+from .commands import SAFETY_COMMANDS, Decision, GoalPolicy, OperatorCommand, make_reply, validate_command
 from .messages import (
     TELEMETRY,
     CommandReply,
@@ -310,7 +310,9 @@ class CommandServer:
     enabled False: every command is answered "rejected: commands are disabled" (the daemon's
     handler is never called). timeout: seconds to wait for the daemon's decision.
     on_reply: called (in the server thread) with each ``CommandReply`` sent, e.g. to log it or
-    publish an event.
+    publish an event. on_safety: called (in the server thread) with every stop / estop before
+    the daemon is asked, so that they act even when the daemon's loop is late; stop and estop are
+    then never answered "rejected" for a timeout: they have acted.
     """
 
     def __init__(
@@ -323,6 +325,7 @@ class CommandServer:
         enabled: bool,
         timeout: float = 1.0,
         on_reply: Callable[[CommandReply], None] | None = None,
+        on_safety: Callable[[OperatorCommand], None] | None = None,
         backlog: int = 16,
     ) -> None:
         if not valid_robot_id(robot_id):
@@ -337,6 +340,7 @@ class CommandServer:
         self.timeout = timeout
         self._handler = handler
         self._on_reply = on_reply
+        self._on_safety = on_safety
         self._counters = _Counters()
         self._queryable = session.declare_queryable(
             f"robot/{robot_id}/cmd/*", zenoh.handlers.RingChannel(backlog)
@@ -394,7 +398,17 @@ class CommandServer:
                 decision = checked
             else:
                 command = checked
+                if checked.malformed:
+                    self._counters.add("malformed")
+                if checked.name in SAFETY_COMMANDS and self._on_safety is not None:
+                    try:
+                        self._on_safety(checked)
+                    except Exception:
+                        log.exception("on_safety hook failed on %s", checked.name)
                 decision = self._ask_daemon(checked)
+                if not decision.accepted and checked.name in SAFETY_COMMANDS and self._on_safety is not None:
+                    decision = Decision.accept(f"{checked.name} taken; the control loop applies it next cycle"
+                                               f" ({decision.reason})")
         self._counters.add("accepted" if decision.accepted else "rejected")
         reply = make_reply(self.robot_id, name, decision, command)
         key = command_key(self.robot_id, name) if _PLAIN_CHUNK.match(name) else str(query.key_expr)

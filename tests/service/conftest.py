@@ -1,10 +1,13 @@
-"""Shared fixtures of the service tests: free ports on 127.0.0.1 and zenoh sessions that get closed."""
+"""Shared fixtures of the service tests: free ports on 127.0.0.1, zenoh sessions that get closed,
+and a fresh robotd state directory for every test (so one test's e-stop latch never leaks into the
+next: ``$STATE_DIRECTORY`` points into the test's tmp_path, daemons started as subprocesses inherit it)."""
 
 from __future__ import annotations
 
 import socket
 import time
 from collections.abc import Callable, Iterator
+from pathlib import Path
 
 import pytest
 import zenoh
@@ -40,3 +43,12 @@ def sessions() -> Iterator[list[zenoh.Session]]:
     for s in reversed(opened):
         if not s.is_closed():
             s.close()
+
+
+@pytest.fixture(autouse=True)
+def state_dir(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """This test's robotd state directory (``$STATE_DIRECTORY``; XDG_STATE_HOME also isolated)."""
+    path = tmp_path / "robotd-state"
+    monkeypatch.setenv("STATE_DIRECTORY", str(path))
+    monkeypatch.setenv("XDG_STATE_HOME", str(tmp_path / "xdg-state"))
+    return path

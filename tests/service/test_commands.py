@@ -1,10 +1,13 @@
-"""Command validation: good commands pass with defaults filled in, bad ones are rejected with reasons."""
+"""Command validation: good commands pass with defaults filled in, bad ones are rejected with reasons;
+stop and estop act on the key alone (a bad body is reported, never refused)."""
 
 from __future__ import annotations
 
 import math
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from pydantic import ValidationError
 
 from robotd.planning.types import Goal
@@ -72,8 +75,50 @@ def test_argumentless_commands_accept_an_empty_payload_or_a_reason(name: str) ->
     assert validate_command(name, None, POLICY) == OperatorCommand(name)
     assert validate_command(name, b"", POLICY) == OperatorCommand(name)
     assert validate_command(name, b'{"reason": "bench test"}', POLICY) == OperatorCommand(name, note="bench test")
-    rejected = validate_command(name, b'{"speed": 1}', POLICY)
+
+
+def test_resume_with_a_bad_body_is_rejected() -> None:
+    rejected = validate_command("resume", b'{"speed": 1}', POLICY)
     assert isinstance(rejected, Decision) and "unknown field 'speed'" in rejected.reason
+
+
+@pytest.mark.parametrize("name", ["stop", "estop"])
+@pytest.mark.parametrize(
+    ("payload", "why"),
+    [
+        (b"garbage", "malformed JSON"),
+        (b'{"reason": 5}', "'reason'"),
+        (b'{"reason": "' + b"r" * 250 + b'"}', "'reason'"),
+        (b'{"speed": 1}', "unknown field 'speed'"),
+        (b"[1, 2]", "payload must be a JSON object"),
+        (b"\xff\xfe\x00\x80", "malformed JSON"),
+        (b'{"reason": "x", "schema_version": 7}', "'schema_version'"),
+        (b"{" * 5000, "payload too large"),
+        (b'{"reason": "' + b"a" * MAX_PAYLOAD_BYTES + b'"}', "payload too large"),
+        (b"null", "payload must be a JSON object"),
+        (b"[" * 3000 + b"]" * 3000, "payload too large"),
+    ],
+)
+def test_stop_and_estop_act_on_any_body_and_say_what_was_malformed(name: str, payload: bytes, why: str) -> None:
+    cmd = validate_command(name, payload, POLICY)
+    assert isinstance(cmd, OperatorCommand) and cmd.name == name
+    assert cmd.malformed.startswith("body malformed") and why in cmd.malformed
+
+
+def test_a_readable_reason_survives_a_malformed_body() -> None:
+    cmd = validate_command("estop", b'{"reason": "bumper hit", "speed": 1}', POLICY)
+    assert isinstance(cmd, OperatorCommand) and cmd.note == "bumper hit" and "unknown field 'speed'" in cmd.malformed
+    long = validate_command("estop", b'{"reason": "' + b"r" * 250 + b'"}', POLICY)
+    assert isinstance(long, OperatorCommand) and long.note == "r" * 200
+
+
+@given(st.binary(max_size=600) | st.text(max_size=300))
+@settings(max_examples=300, deadline=None)
+def test_estop_is_never_refused_whatever_the_body(payload: bytes | str) -> None:
+    for name in ("estop", "stop"):
+        cmd = validate_command(name, payload, POLICY)
+        assert isinstance(cmd, OperatorCommand) and cmd.name == name
+        assert len(cmd.note) <= 200
 
 
 def test_unknown_command_is_rejected() -> None:
