@@ -112,3 +112,41 @@ def test_notify_protocol_ready_watchdog_stall_stopping(tmp_path) -> None:
         assert rd.error is None
     finally:
         systemd.close()
+
+
+def test_failing_cycles_feed_no_watchdog_and_end_robotd_with_status_7(tmp_path) -> None:
+    from robotd.service.daemon import EXIT_CYCLE_FAILURES
+
+    port = free_port()
+    cfg = sim_config(scenario_file(tmp_path, CORRIDOR), port, control={"max_failed_cycles": 6})
+    path = str(tmp_path / "notify.sock")
+    env = {"NOTIFY_SOCKET": path, "WATCHDOG_USEC": str(WATCHDOG_USEC)}
+    systemd = NotifySocket(path, lambda: None)
+    failures: list[float] = []
+    try:
+        rd = RunningDaemon(cfg, env=env)
+        with rd:
+            daemon = rd.daemon
+            assert daemon is not None
+            assert wait_for(lambda: len(systemd.lines("WATCHDOG=1")) >= 2, 20)
+            assert wait_for(lambda: daemon.last_command is not None and max(abs(daemon.last_command)) > 0.1, 30)
+
+            def fail(_: object) -> None:
+                failures.append(time.monotonic())
+                raise RuntimeError("injected cycle failure")
+
+            rd.call(lambda: setattr(daemon, "cycle_hook", fail))
+            assert rd.finished.wait(30), "robotd kept running on failing cycles"
+            assert daemon.exit_code == EXIT_CYCLE_FAILURES
+            assert len(failures) == 6 and daemon.counters["cycle_errors"] == 6
+            first_failure = failures[0]
+            late_pings = [t for t, _, _ in systemd.lines("WATCHDOG=1") if t > first_failure + 0.05]
+            assert not late_pings, "WATCHDOG=1 sent after cycles started failing"
+            assert daemon.watchdog.withheld >= 6
+            assert list(daemon.last_command) == [0.0, 0.0]
+            assert daemon.motors is not None and daemon.motors.driver.lifecycle != "active"  # disarmed at exit
+        assert rd.error is None
+        assert daemon.safety_state.previous_unclean is False
+        assert (daemon.safety_state.directory / "run.json").exists(), "an exit on failures must count as unclean"
+    finally:
+        systemd.close()
