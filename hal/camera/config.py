@@ -26,9 +26,9 @@ class CameraConfig(BaseModel):
     backend: Literal["any", "ffmpeg", "v4l2", "gstreamer"] = Field(
         "any", description="OpenCV capture backend; 'any' lets OpenCV choose"
     )
-    frame_width: int | None = Field(None, ge=1, description="width to ask a device for [px] (streams ignore it)")
-    frame_height: int | None = Field(None, ge=1, description="height to ask a device for [px]")
-    fps: float | None = Field(None, gt=0, description="frame rate to ask a device for [1/s]")
+    frame_width: int | None = Field(None, ge=1, le=8192, description="width to ask a device for [px] (streams ignore it)")
+    frame_height: int | None = Field(None, ge=1, le=8192, description="height to ask a device for [px]")
+    fps: float | None = Field(None, gt=0, le=1000, description="frame rate to ask a device for [1/s]")
     open_timeout: float = Field(3.0, gt=0, description="give up opening the source after [s]")
     read_timeout: float = Field(1.0, gt=0, description="a read that waits longer fails [s]")
     stale_after: float = Field(0.5, gt=0, description="health is stale after this long without a new frame [s]")

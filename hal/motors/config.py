@@ -78,7 +78,7 @@ class MotorsConfig(BaseModel):
         "socketcan", min_length=1, description='python-can interface: "socketcan", "virtual", or any other'
     )
     channel: str = Field("can0", min_length=1, description="python-can channel, e.g. can0, vcan0, a virtual name")
-    bitrate: int = Field(250_000, gt=0, description="CAN bit rate [bit/s] (interfaces that set it)")
+    bitrate: int = Field(250_000, gt=0, le=8_000_000, description="CAN bit rate [bit/s] (interfaces that set it)")
     bus_options: dict[str, str | int | float | bool] = Field(
         default_factory=dict, description="extra keyword arguments for can.Bus (interface specific)"
     )

@@ -38,7 +38,7 @@ class UltrasonicSensorConfig(_Model):
     min_range: float = Field(0.2, ge=0, description="readings below this are not trusted [m]")
     max_range: float = Field(4.0, gt=0, description="readings beyond this mean nothing in range [m]")
     stale_after: float = Field(0.5, gt=0, description="seconds without a frame before the sensor is stale")
-    baudrate: int = Field(9600, gt=0, description="serial bit rate [bit/s]")
+    baudrate: int = Field(9600, gt=0, le=4_000_000, description="serial bit rate [bit/s]")
 
     @model_validator(mode="after")
     def _check_range(self) -> "UltrasonicSensorConfig":
@@ -63,10 +63,10 @@ def paper_layout() -> list[UltrasonicSensorConfig]:
 class UltrasonicConfig(_Model):
     """The daemon's [ultrasonic] section: every sensor plus the reopen back-off of the ports."""
 
-    sensors: list[UltrasonicSensorConfig] = Field(default_factory=paper_layout)
+    sensors: list[UltrasonicSensorConfig] = Field(default_factory=paper_layout, max_length=16)
     reopen_initial: float = Field(0.2, gt=0, description="first delay before reopening a lost port [s]")
     reopen_max: float = Field(5.0, gt=0, description="longest delay between reopen attempts [s]")
-    read_chunk: int = Field(4096, ge=4, description="most bytes read from a port per wake-up")
+    read_chunk: int = Field(4096, ge=4, le=1 << 20, description="most bytes read from a port per wake-up")
 
     @model_validator(mode="after")
     def _check(self) -> "UltrasonicConfig":

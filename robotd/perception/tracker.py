@@ -50,8 +50,8 @@ class TrackerParams(BaseModel):
     gate_radius_factor: float = Field(
         0.5, ge=0, description="the gate grows by this times the smaller of the two radii"
     )
-    confirm_hits: int = Field(2, ge=1, description="detections before a track is reported")
-    miss_limit: int = Field(3, ge=1, description="consecutive misses inside the view before a track is forgotten")
+    confirm_hits: int = Field(2, ge=1, le=1000, description="detections before a track is reported")
+    miss_limit: int = Field(3, ge=1, le=1000, description="consecutive misses inside the view before a track is forgotten")
     max_age: float = Field(10.0, gt=0, description="a track not seen for this long is forgotten anyway [s]")
     tentative_max_age: float = Field(1.0, gt=0, description="an unconfirmed track not seen for this long is dropped [s]")
     measurement_sigma: float = Field(0.05, gt=0, description="std of a detected centre [m]")
@@ -59,10 +59,10 @@ class TrackerParams(BaseModel):
     initial_speed_sigma: float = Field(1.0, gt=0, description="std of a new track's velocity [m/s]")
     static_speed: float = Field(0.1, ge=0, description="speeds below this are reported as 0 [m/s]")
     velocity_significance: float = Field(2.5, ge=0, description="report a velocity only beyond this many std")
-    velocity_min_hits: int = Field(5, ge=1, description="detections before a track's velocity is reported")
+    velocity_min_hits: int = Field(5, ge=1, le=1000, description="detections before a track's velocity is reported")
     max_speed: float = Field(3.0, gt=0, description="reported speeds are clamped to this [m/s]")
     radius_gain: float = Field(0.5, gt=0, le=1, description="weight of a new detection's radius")
-    max_tracks: int = Field(256, ge=1, description="tracks kept at most (the least recently seen go first)")
+    max_tracks: int = Field(256, ge=1, le=4096, description="tracks kept at most (the least recently seen go first)")
 
 
 @dataclass(frozen=True)

@@ -70,10 +70,10 @@ class DWAParams(_Params):
     v_resolution: float = Field(0.1, gt=0, description="linear speed sampling step [m/s]")
     omega_resolution: float = Field(0.05, gt=0, description="yaw rate sampling step [rad/s]")
     window_time: float = Field(0.1, gt=0, description="Δt of eq 9: one control period [s] (robotd: 1 / control.rate_hz unless set)")
-    horizon: float = Field(3.0, gt=0, description="rollout length of each candidate [s]")
+    horizon: float = Field(3.0, gt=0, le=30, description="rollout length of each candidate [s]")
     rollout_dt: float = Field(0.25, gt=0, description="rollout sampling step [s]")
     stop_horizon: float = Field(
-        8.0, gt=0, description="a robot that brakes must stay clear of moving obstacles this long [s]"
+        8.0, gt=0, le=60, description="a robot that brakes must stay clear of moving obstacles this long [s]"
     )
     obstacle_range: float = Field(1.0, gt=0, description="obstacles farther than the rollouts can reach + this are ignored [m]")
     w_path: float = Field(10.0, ge=0, description="weight of the distance to the global path")
@@ -104,8 +104,8 @@ class MPAParams(_Params):
     """Marine predators algorithm settings (paper table 1; reference MPA.m)."""
 
     variant: Literal["original", "improved"] = "improved"
-    population: int = Field(50, ge=4)
-    iterations: int = Field(60, ge=1)
+    population: int = Field(50, ge=4, le=1000)
+    iterations: int = Field(60, ge=1, le=5000)
     fads: float = Field(0.1, ge=0, le=1, description="FADs probability (0.2 in the reference code)")
     p: float = Field(0.5, gt=0, description="step size control factor P")
 
@@ -115,11 +115,11 @@ class GlobalPlannerParams(_Params):
 
     waypoints: int = Field(5, ge=1, le=20, description="free control points between start and goal")
     mpa: MPAParams = MPAParams(population=50, iterations=50)
-    restarts: int = Field(2, ge=0, description="extra cold MPA runs when the warm run is not collision-free")
+    restarts: int = Field(2, ge=0, le=20, description="extra cold MPA runs when the warm run is not collision-free")
     first_plan_runs: int = Field(
-        3, ge=1, description="independent MPA runs for a new goal's first plan (the robot waits for it anyway)"
+        3, ge=1, le=20, description="independent MPA runs for a new goal's first plan (the robot waits for it anyway)"
     )
-    samples_per_metre: float = Field(3.0, gt=0, description="curve samples per metre of straight-line distance in the fitness")
+    samples_per_metre: float = Field(3.0, gt=0, le=100, description="curve samples per metre of straight-line distance in the fitness")
     grid_resolution: float = Field(0.1, gt=0, description="cell of the H raster used in the fitness [m]")
     clearance: float = Field(0.0, ge=0, description="extra hard inflation for the global path beyond the body circles [m] (the proximity penalty keeps it off obstacles softly)")
     w_collision: float = Field(1000.0, gt=0, description="penalty per metre of path inside an inflated obstacle")
@@ -161,9 +161,9 @@ class SafetyFilterParams(_Params):
         1.5, gt=0, description="v_max of eq 15 [m/s] (table 1: 1.5; clamped to the robot's wheel limits)"
     )
     gamma: float = Field(2.0, gt=0, description="pseudo distance may fall at most at rate gamma * D [1/s]")
-    max_constraints: int = Field(12, ge=1, description="nearest (point, obstacle) pairs constrained")
+    max_constraints: int = Field(12, ge=1, le=256, description="nearest (point, obstacle) pairs constrained")
     w_escape: float = Field(0.1, ge=0, description="weight of the ξ∇H escape push in the QP objective")
-    max_iter: int = Field(200, ge=10)
+    max_iter: int = Field(200, ge=10, le=100_000)
     eps: float = Field(1e-7, gt=0)
 
 
@@ -190,4 +190,4 @@ class ControllerParams(_Params):
     moving_speed: float = Field(
         0.05, ge=0, description="obstacles faster than this [m/s] are left to the local planner, not the global one"
     )
-    seed: int = Field(0, ge=0, description="seed of the controller's random generator")
+    seed: int = Field(0, ge=0, le=2**32 - 1, description="seed of the controller's random generator")

@@ -32,6 +32,7 @@ different values is an error, never a silent override. Units: SI (m, s, rad), RE
 
 from __future__ import annotations
 
+import json
 import math
 import re
 import tomllib
@@ -102,7 +103,7 @@ class MotorFaultPolicy(_Section):
     )
     recovery_delay: float = Field(1.0, ge=0, description="the fault must be gone this long before re-arming [s]")
     retry_interval: float = Field(2.0, gt=0, description="wait between failed re-arm attempts [s]")
-    max_attempts: int = Field(0, ge=0, description="failed re-arm attempts before latching; 0: no limit")
+    max_attempts: int = Field(0, ge=0, le=10_000, description="failed re-arm attempts before latching; 0: no limit")
 
 
 class SafetyConfig(_Section):
@@ -140,9 +141,9 @@ class ControlConfig(_Section):
     )
     disarm_when_idle: bool = Field(True, description="set the axes IDLE when there is nothing to drive and the wheels stand")
     sensor_startup_timeout: float = Field(
-        2.0, ge=0, description="before READY, wait this long for first data from every sensor [s] (not fatal)"
+        2.0, ge=0, le=120, description="before READY, wait this long for first data from every sensor [s] (not fatal)"
     )
-    shutdown_timeout: float = Field(0.6, gt=0, description="how long stopping may wait for the axes to go IDLE [s]")
+    shutdown_timeout: float = Field(0.6, gt=0, le=30, description="how long stopping may wait for the axes to go IDLE [s]")
     max_failed_cycles: int = Field(
         10, ge=1, le=10_000,
         description="after this many consecutive failed cycles (an exception) robotd stops the wheels and exits"
@@ -164,11 +165,11 @@ class ControlConfig(_Section):
 class TelemetryConfig(_Section):
     """How often each topic is published (state goes out every cycle)."""
 
-    obstacles_every: int = Field(2, ge=1, description="publish obstacles every N cycles")
-    plan_every: int = Field(5, ge=1, description="publish the plan every N cycles (and whenever it was re-planned)")
-    ultrasonic_every: int = Field(1, ge=1, description="publish sensors/ultrasonic every N cycles")
-    health_period: float = Field(1.0, gt=0, description="publish health this often [s] (and on every state change)")
-    status_period: float = Field(5.0, gt=0, description="refresh the systemd STATUS= line this often [s]")
+    obstacles_every: int = Field(2, ge=1, le=100_000, description="publish obstacles every N cycles")
+    plan_every: int = Field(5, ge=1, le=100_000, description="publish the plan every N cycles (and whenever it was re-planned)")
+    ultrasonic_every: int = Field(1, ge=1, le=100_000, description="publish sensors/ultrasonic every N cycles")
+    health_period: float = Field(1.0, gt=0, le=3600, description="publish health this often [s] (and on every state change)")
+    status_period: float = Field(5.0, gt=0, le=3600, description="refresh the systemd STATUS= line this often [s]")
 
 
 class SimConfig(_Section):
@@ -176,12 +177,12 @@ class SimConfig(_Section):
 
     enabled: bool = Field(False, description="run the simulated robot instead of hardware")
     scenario: str = Field("env1", min_length=1, description="shipped scenario name or a scenario TOML path")
-    seed: int = Field(0, ge=0, description="seed of the simulator's noise and disturbances")
+    seed: int = Field(0, ge=0, le=2**32 - 1, description="seed of the simulator's noise and disturbances")
     use_scenario_goal: bool = Field(True, description="without [goal], drive to the scenario's goal")
     camera_fps: float = Field(8.0, gt=0, le=30, description="frames the twin renders per second")
     tick_period: float = Field(0.01, gt=0, le=0.05, description="the twin's clock tick (steps the World) [s]")
     faults: list[str] = Field(
-        default_factory=list, description="timed faults, KIND[:TARGET][=VALUE][@START[-END]] (firmware-sim --fault)"
+        default_factory=list, max_length=64, description="timed faults, KIND[:TARGET][=VALUE][@START[-END]] (firmware-sim --fault)"
     )
     time_limit: float | None = Field(
         None, gt=0, description="--until-goal gives up after this long [s]; unset: the scenario's time_limit"
@@ -290,6 +291,7 @@ class DaemonConfig(_Section):
         updates["planning"] = self.planning.model_copy(
             update={"workspace": ws_tuple, "control_period": period, "dwa": dwa}
         )
+        _check_sizes(updates["planning"])
 
         # one robot: the motors' wheel radius is the planner's
         r_motor, r_plan = self.motors.transmission.wheel_radius, self.planning.robot.wheel_radius
@@ -343,6 +345,44 @@ class DaemonConfig(_Section):
     def initial_pose_tuple(self) -> tuple[float, float, float]:
         assert self.initial_pose is not None
         return (self.initial_pose.x, self.initial_pose.y, self.initial_pose.yaw)
+
+
+#: Sizes implied by several keys together, bounded so that no configuration exhausts CPU or memory.
+MAX_DWA_CANDIDATES = 20_000  # (v_max - v_min) / v_resolution x 2 omega_max / omega_resolution
+MAX_ROLLOUT_STEPS = 400  # dwa.horizon / dwa.rollout_dt (and stop_horizon / rollout_dt)
+MAX_GRID_CELLS = 4_000_000  # workspace area / global_planner.grid_resolution^2
+MAX_LOCAL_EVALUATIONS = 20_000  # local.mpa.population x local.mpa.iterations, every cycle
+
+
+def _check_sizes(planning: ControllerParams) -> None:
+    """ValueError naming the keys when the sizes they imply are beyond the bounds above."""
+    r, d, g = planning.robot, planning.dwa, planning.global_planner
+    n_v = math.floor((r.v_max - r.v_min) / d.v_resolution) + 1
+    n_w = math.floor(2 * r.omega_max / d.omega_resolution) + 1
+    if n_v * n_w > MAX_DWA_CANDIDATES:
+        raise ValueError(
+            f"planning.dwa.v_resolution = {d.v_resolution:g}, omega_resolution = {d.omega_resolution:g}: {n_v} x {n_w}"
+            f" speed samples; expected at most {MAX_DWA_CANDIDATES} candidates (coarser resolutions)"
+        )
+    for name, horizon in (("horizon", d.horizon), ("stop_horizon", d.stop_horizon)):
+        if horizon / d.rollout_dt > MAX_ROLLOUT_STEPS:
+            raise ValueError(
+                f"planning.dwa.{name} = {horizon:g}, rollout_dt = {d.rollout_dt:g}: {horizon / d.rollout_dt:.0f} rollout"
+                f" steps; expected at most {MAX_ROLLOUT_STEPS} (a larger rollout_dt or a shorter {name})"
+            )
+    x0, y0, x1, y1 = planning.workspace
+    cells = ((x1 - x0) / g.grid_resolution + 1) * ((y1 - y0) / g.grid_resolution + 1)
+    if cells > MAX_GRID_CELLS:
+        raise ValueError(
+            f"planning.global_planner.grid_resolution = {g.grid_resolution:g}: {cells:.3g} cells over the workspace;"
+            f" expected at most {MAX_GRID_CELLS:g} (a coarser grid or a smaller workspace)"
+        )
+    local = planning.local.mpa
+    if local.population * local.iterations > MAX_LOCAL_EVALUATIONS:
+        raise ValueError(
+            f"planning.local.mpa: population {local.population} x iterations {local.iterations} evaluations every"
+            f" cycle; expected at most {MAX_LOCAL_EVALUATIONS}"
+        )
 
 
 def load_sim_scenario(sim: SimConfig) -> Any:
@@ -425,10 +465,34 @@ def _expectation(msg: str) -> str:
     return f"expected {rest}"
 
 
+def _non_finite(value: Any, key: str = "") -> list[str]:
+    """Every key of a decoded TOML table whose value is (or holds) inf or nan, as an error line."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return [f"{key} = {value!r}: expected a finite number (inf and nan are not allowed)"]
+    if isinstance(value, dict):
+        return [e for k, v in value.items() for e in _non_finite(v, f"{key}.{k}" if key else str(k))]
+    if isinstance(value, (list, tuple)):
+        return [e for i, v in enumerate(value) for e in _non_finite(v, f"{key}[{i}]")]
+    return []
+
+
 def parse_config(data: dict[str, Any], source: str = "<config>") -> DaemonConfig:
-    """Validate a decoded TOML table; ConfigError (one line) names the key, value and expectation."""
+    """Validate a decoded TOML table; ConfigError (one line) names the key, value and expectation.
+
+    Strict, once for every key: no inf or nan anywhere (TOML has ``inf`` and ``nan`` literals), and
+    no coercion (``"5"`` or ``"Infinity"`` where a number is expected, ``true`` for a number, ``2.0``
+    for an integer are errors). The table is validated in pydantic's strict JSON mode, which keeps
+    TOML arrays valid for tuple fields and strings valid for paths and enumerations.
+    """
+    bad = _non_finite(data)
+    if bad:
+        raise ConfigError(f"{source}: {'; '.join(bad)}")
     try:
-        return DaemonConfig.model_validate(data)
+        text = json.dumps(data, default=str, allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{source}: cannot read the configuration table: {exc}") from None
+    try:
+        return DaemonConfig.model_validate_json(text, strict=True)
     except ValidationError as exc:
         problems = "; ".join(_describe(e) for e in exc.errors(include_url=False))
         raise ConfigError(f"{source}: {problems}") from None
