@@ -305,6 +305,9 @@ class DaemonConfig(_Section):
         if "robot_id" in self.zenoh.model_fields_set and self.zenoh.robot_id != self.robot_id:
             raise ValueError(f"zenoh.robot_id = {self.zenoh.robot_id!r}: expected robot_id = {self.robot_id!r} (or leave it out)")
         updates["zenoh"] = self.zenoh.model_copy(update={"robot_id": self.robot_id})
+        allowed, why = self.zenoh.command_security(self.sim.enabled)
+        if not allowed:
+            raise ValueError(why)
 
         limits = self.goal_policy
         if not limits.min_tolerance <= limits.default_tolerance <= limits.max_tolerance:

@@ -416,6 +416,11 @@ class Daemon:
         )
         where = cfg.zenoh.listen if cfg.zenoh.mode == "peer" else cfg.zenoh.routers
         log.info("zenoh %s session on %s; commands %s", cfg.zenoh.mode, where, "enabled" if cfg.zenoh.commands_enabled else "disabled")
+        _, security = cfg.zenoh.command_security(cfg.sim.enabled)
+        if security.startswith("open"):
+            self._event("insecure", f"zenoh commands without login or access control ({security}): any local process"
+                        " can drive or e-stop this simulated robot; a real robot needs [zenoh.auth] and [zenoh.acl]",
+                        "warning", {"security": security})
 
     async def _wait_for_sensors(self, timeout: float) -> None:
         assert self._loop is not None and self.ultrasonic is not None

@@ -14,6 +14,7 @@ commands (query ``robot/<id>/cmd/**``).
 
 from __future__ import annotations
 
+import ipaddress
 import json
 import re
 from pathlib import Path
@@ -100,6 +101,10 @@ class ZenohConfig(BaseModel):
     )
     auth: ZenohAuth | None = Field(None, description="user/password authentication; null: none")
     acl: ZenohAcl | None = Field(None, description="access control (needs auth.dictionary_file); null: none")
+    router_acl: bool = Field(
+        False, description="client mode: the routers enforce login and an ACL on robot/<id>/cmd/** (needed for"
+        " commands in client mode outside the simulator)",
+    )
 
     @field_validator("listen", "connect", "routers")
     @classmethod
@@ -124,6 +129,54 @@ class ZenohConfig(BaseModel):
                     " the operator's user name; put the access control on the router instead"
                 )
         return self
+
+
+    def command_security(self, simulator: bool) -> tuple[bool, str]:
+        """(allowed, why) for commands with this section: secured, or open only where that is safe.
+
+        Commands need authentication and an ACL (operators) unless robotd runs the in-process
+        simulator and listens on loopback addresses only, with no other peer or router."""
+        if not self.commands_enabled:
+            return True, "commands disabled"
+        if self.mode == "peer":
+            secured = self.auth is not None and self.auth.dictionary_file is not None and self.acl is not None \
+                and bool(self.acl.operators)
+            if secured:
+                return True, "login and ACL"
+            local = all(is_loopback(e) for e in self.listen) and not self.connect
+            if simulator and local:
+                return True, f"open: simulator on {', '.join(self.listen)} only"
+            missing = "zenoh.auth.dictionary_file and zenoh.acl.operators"
+            where = "the in-process simulator" if simulator else "a robot (sim off)"
+            return False, (
+                f"zenoh.commands_enabled = true needs {missing} (login and access control) on {where} listening on"
+                f" {', '.join(self.listen)}{' connected to ' + ', '.join(self.connect) if self.connect else ''};"
+                " only the in-process simulator on 127.0.0.1 may take commands without them"
+                " (see examples/zenoh/robotd-zenoh.toml)"
+            )
+        secured = self.auth is not None and self.auth.user is not None and self.router_acl
+        if secured:
+            return True, "router login and router ACL"
+        if simulator and all(is_loopback(e) for e in self.routers):
+            return True, f"open: simulator with routers {', '.join(self.routers)} on loopback"
+        return False, (
+            "zenoh.commands_enabled = true in client mode needs zenoh.auth.user + password_file (the robot's login)"
+            " and zenoh.router_acl = true (the routers enforce the access control on robot/<id>/cmd/**)"
+        )
+
+
+def is_loopback(endpoint: str) -> bool:
+    """An endpoint only this machine can reach: an IP on 127.0.0.0/8 or ::1, localhost, or a unix socket."""
+    proto, _, address = endpoint.partition("/")
+    if proto == "unixsock-stream":
+        return True
+    host = address.split("#", 1)[0].rsplit(":", 1)[0].strip("[]")
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
 
 
 # --------------------------------------------------------------------------- files
