@@ -26,6 +26,7 @@ class StreamFault(str, Enum):
     FROZEN = "frozen"
     LOST = "lost"
     STALLED = "stalled"
+    RESIZED = "resized"  # frames at half the camera model's size (perception must reject them)
 
 
 class _Server(ThreadingHTTPServer):

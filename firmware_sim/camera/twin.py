@@ -144,6 +144,8 @@ class CameraTwin:
             with self._lock if self._lock is not None else nullcontext():
                 view = self._snapshot()
             image = self.renderer.render(view)
+            if self.server.fault is StreamFault.RESIZED:
+                image = cv2.resize(image, (self.model.width // 2, self.model.height // 2))
         except Exception as exc:  # a broken scene must not end the twin
             self.counters["render_errors"] += 1
             self.counters[f"render_error:{type(exc).__name__}"] += 1

@@ -13,7 +13,8 @@ Text form (the CLI's ``--fault``)::
     serial_bad_checksum=0.2      a wrong SUM byte in 20 % of the frames of every sensor
     serial_stop:left@2-4         the left sensor sends nothing from 2 s to 4 s
     serial_stick:all=800         every sensor repeats 800 mm
-    camera=frozen@6              the stream repeats one picture from t = 6 s ("lost", "stalled")
+    camera=frozen@6              the stream repeats one picture from t = 6 s ("lost", "stalled",
+                                 "resized": frames at half the camera model's size)
 
 Times are the rig's clock (the World's simulated time, which runs in real time: see rig.py) in
 seconds. Without ``@`` a fault is on from the start; without END it stays on. Hyphens in KIND are
@@ -44,7 +45,7 @@ FaultKind = Literal[
 FAULT_KINDS: tuple[str, ...] = get_args(FaultKind)
 CAN_DIRECTIONS = ("rx", "tx", "both")
 WHEEL_TARGETS = ("left", "right", "both")
-CAMERA_MODES = ("none", "frozen", "lost", "stalled")
+CAMERA_MODES = ("none", "frozen", "lost", "stalled", "resized")
 
 _DEFAULT_TARGET = {
     "can_loss": "both",

@@ -83,6 +83,8 @@ _SEVERITY_LEVEL = {"info": logging.INFO, "warning": logging.WARNING, "error": lo
 
 #: exit status of robotd when control cycles kept failing (systemd restarts it: Restart=on-failure)
 EXIT_CYCLE_FAILURES = 7
+#: deadline misses in a row that make a ``loop_late`` event
+LATE_STREAK = 3
 
 
 class StartupError(RuntimeError):
@@ -139,6 +141,8 @@ class Daemon:
         self.restart_hold = ""  # why robotd came up disarmed after an unclean exit ("" : it did not)
         self.exit_code = 0  # non-zero: the daemon gave up (EXIT_CYCLE_FAILURES)
         self.failed_cycles = 0  # consecutive
+        self._last_cycle_error = ""
+        self._late_streak = 0
         self._stop_pending = ""  # a cmd/stop taken by the command server thread, applied by the loop
         self.pipeline: PerceptionPipeline | None = None
         # what the robot is asked to do
@@ -456,6 +460,7 @@ class Daemon:
             self.watchdog.cycle(ended, on_time=step_ms is not None and not record.deadline_missed)
             if step_ms is None:
                 self._cycle_failed()
+            self._track_lateness(record.deadline_missed)
             self.stats.skipped(schedule.advance(loop.time()))
             self._verdict(ended)
             # Yield twice: in the next loop iteration this task resumes before the I/O callbacks
@@ -464,8 +469,19 @@ class Daemon:
             await asyncio.sleep(0)
             await asyncio.sleep(0)
 
+    def _track_lateness(self, missed: bool) -> None:
+        """Event ``loop_late`` once per streak of LATE_STREAK deadline misses in a row."""
+        self._late_streak = self._late_streak + 1 if missed else 0
+        if self._late_streak == LATE_STREAK:
+            self._event("loop_late", f"{LATE_STREAK} control cycles in a row missed their deadline"
+                        f" ({self.config.control.deadline_s * 1e3:.0f} ms): no WATCHDOG=1 while this lasts", "warning",
+                        {"deadline_misses": self.stats.deadline_misses})
+
     def _cycle_failed(self) -> None:
         """One more failed cycle in a row; at control.max_failed_cycles stop and exit non-zero."""
+        if self.failed_cycles == 1:
+            self._event("cycle_error", f"control cycle {self.cycle} failed ({self._last_cycle_error}); wheels"
+                        f" commanded to zero, no WATCHDOG=1", "error", {"cycle": self.cycle, "error": self._last_cycle_error})
         limit = self.config.control.max_failed_cycles
         if self.failed_cycles < limit or self.exit_code:
             return
@@ -479,7 +495,8 @@ class Daemon:
         """The cycle's planner step time [ms], or None when it failed (wheels commanded to zero)."""
         try:
             step_ms = self._cycle(now)
-        except Exception:  # never die of a bad cycle: stop the wheels, count, go on
+        except Exception as exc:  # never die of a bad cycle: stop the wheels, count, go on
+            self._last_cycle_error = f"{type(exc).__name__}: {exc}"[:200]
             self.failed_cycles += 1
             self.counters["cycle_errors"] += 1
             if self._error_logged < 10:

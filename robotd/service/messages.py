@@ -46,7 +46,9 @@ EventKind = Literal[
     "sensor_recovered",
     "command_rejected",
     "restart_hold",
+    "cycle_error",
     "cycle_failures",
+    "loop_late",
     "insecure",
     "shutdown",
 ]
