@@ -187,11 +187,11 @@ class SafetyState:
         return latch
 
     # ------------------------------------------------------------------ internals
-    def _write(self, name: str, body: dict[str, object]) -> None:
+    def _write(self, name: str, body: Mapping[str, object]) -> None:
         with self._lock:
             self._write_locked(name, body)
 
-    def _write_locked(self, name: str, body: dict[str, object]) -> None:
+    def _write_locked(self, name: str, body: Mapping[str, object]) -> None:
         try:
             _write_atomic(self.directory / name, json.dumps(body).encode())
         except OSError as exc:
