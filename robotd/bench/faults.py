@@ -21,8 +21,8 @@ record per case::
      detect_ms, held, depends_on, note}                           # and what explains them
 
 detected: an event of the kinds the case expects arrived after the fault; stop_ms: fault to a zero
-(or, for a slow-down policy, capped) wheel command at the twin [ms], null when no stop is due or
-none came; event: the first expected event kind seen; recovered: the robot drove again after the
+(or, for a slow-down policy, capped) wheel command at the twin that then held for 0.5 s [ms], null
+when no stop is due or none came; event: the first expected event kind seen; recovered: the robot drove again after the
 fault was cleared (after ``cmd/resume`` for e-stops); held: for e-stops, nothing moved before
 ``cmd/resume`` (null otherwise); depends_on: "sensors" for the rows whose detection the sensors
 work (ultrasonic plausibility, camera rejected-frame health) provides.
@@ -218,11 +218,18 @@ class DaemonRun:
                     return stamp, kind
         return None
 
-    def first_stop(self, since_ns: int, threshold: float) -> int | None:
+    def first_stop(self, since_ns: int, threshold: float, sustain_ns: int = 500_000_000) -> int | None:
+        """The first time after since_ns from which the command stayed at or below threshold for sustain_ns."""
         with self._lock:
-            for t, rim in self.samples:
-                if t >= since_ns and rim <= threshold:
-                    return t
+            samples = [(t, rim) for t, rim in self.samples if t >= since_ns]
+        start: int | None = None
+        for t, rim in samples:
+            if rim > threshold:
+                start = None
+            elif start is None:
+                start = t
+            if start is not None and t - start >= sustain_ns:
+                return start
         return None
 
     def moved_between(self, t0_ns: int, t1_ns: int) -> bool:
