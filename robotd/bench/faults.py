@@ -44,9 +44,12 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from enum import StrEnum
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import zenoh
+
+if TYPE_CHECKING:
+    from firmware_sim.rig import SimRig
 
 CORRIDOR = """
 name = "bench_corridor"
@@ -194,7 +197,7 @@ class DaemonRun:
         transmission = self.config.motors.transmission
         scale = 2.0 * math.pi * transmission.wheel_radius / transmission.gear_ratio
         while not self._stop_sampling.is_set() and not self.finished.is_set():
-            rig = self.daemon.rig
+            rig = self.daemon.sim.rig if self.daemon.sim is not None else None
             try:
                 axes = rig.odrive.snapshot()["axes"].values() if rig is not None else ()
             except Exception:  # the rig stopping under us
@@ -241,7 +244,7 @@ class DaemonRun:
             return self.modes[-1][1] if self.modes else None
 
     def collided(self) -> bool:
-        rig = self.daemon.rig
+        rig = self.daemon.sim.rig if self.daemon.sim is not None else None
         try:
             return bool(rig.truth().collided) if rig is not None else False
         except Exception:
@@ -261,15 +264,19 @@ class DaemonRun:
                 return answer
         return None
 
+    def _rig(self) -> SimRig:
+        assert self.daemon.sim is not None, "the bench runs the daemon with [sim] enabled"
+        return self.daemon.sim.rig
+
     def fault(self, text: str, on: bool = True) -> None:
         from firmware_sim.rig.faults import parse_fault
 
-        self.daemon.rig.apply_fault(parse_fault(text), on)
+        self._rig().apply_fault(parse_fault(text), on)
 
     def bus_estop(self) -> None:
         import can
 
-        interface, channel = self.daemon.rig.can_bus
+        interface, channel = self._rig().can_bus
         with can.Bus(interface=interface, channel=channel) as bus:
             node = self.config.motors.node_id_left
             bus.send(can.Message(arbitration_id=node << 5 | ESTOP_CMD, data=b"", is_extended_id=False))

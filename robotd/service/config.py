@@ -51,6 +51,7 @@ from robotd.planning.params import ControllerParams
 
 from .commands import GoalPolicy, Workspace
 from .messages import ROBOT_ID_PATTERN
+from .sim_host import ScenarioInfo, check_fault, load_scenario
 from .zenoh_config import ZenohConfig
 
 
@@ -191,12 +192,10 @@ class SimConfig(_Section):
     @field_validator("faults")
     @classmethod
     def _faults(cls, specs: list[str]) -> list[str]:
-        from firmware_sim.rig.faults import FaultError, parse_fault
-
         for i, text in enumerate(specs):
             try:
-                parse_fault(text)
-            except FaultError as exc:
+                check_fault(text)
+            except ValueError as exc:
                 raise ValueError(f"item {i}: {exc}") from None
         return specs
 
@@ -254,7 +253,7 @@ class DaemonConfig(_Section):
         # initial pose and workspace: explicit, or the scenario's in simulation
         pose = self.initial_pose
         if scenario is not None:
-            start = PoseConfig(x=scenario.start.x, y=scenario.start.y, yaw=math.remainder(scenario.start.yaw, math.tau))
+            start = PoseConfig(x=scenario.start[0], y=scenario.start[1], yaw=math.remainder(scenario.start[2], math.tau))
             if pose is not None and not _same_pose(pose, start):
                 raise ValueError(
                     f"initial_pose = {_pose_text(pose)}: differs from the start of sim scenario "
@@ -266,7 +265,7 @@ class DaemonConfig(_Section):
         if workspace is None:
             if scenario is None:
                 raise ValueError("workspace: missing; expected a table {x_min, x_max, y_min, y_max} [m] (map frame)")
-            workspace = Workspace(x_min=0.0, x_max=scenario.world.width, y_min=0.0, y_max=scenario.world.height, margin=0.5)
+            workspace = Workspace(x_min=0.0, x_max=scenario.width, y_min=0.0, y_max=scenario.height, margin=0.5)
         updates["workspace"] = workspace
         p0 = updates["initial_pose"]
         if not (workspace.x_min <= p0.x <= workspace.x_max and workspace.y_min <= p0.y <= workspace.y_max):
@@ -319,8 +318,9 @@ class DaemonConfig(_Section):
         # the initial goal: as given, or the scenario's
         goal = self.goal
         if goal is None and scenario is not None and self.sim.use_scenario_goal:
-            g = scenario.goal
-            goal = GoalConfig(x=g.x, y=g.y, yaw=None if g.yaw is None else math.remainder(g.yaw, math.tau), tolerance=g.tolerance)
+            (gx, gy), gyaw = scenario.goal, scenario.goal_yaw
+            goal = GoalConfig(x=gx, y=gy, yaw=None if gyaw is None else math.remainder(gyaw, math.tau),
+                              tolerance=scenario.goal_tolerance)
         if goal is not None:
             if not workspace.contains(goal.x, goal.y):
                 raise ValueError(f"goal = ({goal.x:g}, {goal.y:g}): expected a point inside the workspace ({workspace.describe()})")
@@ -388,14 +388,11 @@ def _check_sizes(planning: ControllerParams) -> None:
         )
 
 
-def load_sim_scenario(sim: SimConfig) -> Any:
-    """The `firmware_sim.world.Scenario` named by sim.scenario (ValueError naming the key)."""
-    from firmware_sim.world.random_field import resolve_scenario
-    from firmware_sim.world.scenario import ScenarioError
-
+def load_sim_scenario(sim: SimConfig) -> ScenarioInfo:
+    """The scenario named by sim.scenario, through the sim host (ValueError naming the key)."""
     try:
-        return resolve_scenario(sim.scenario)
-    except (ScenarioError, ValueError) as exc:
+        return load_scenario(sim.scenario)
+    except ValueError as exc:
         raise ValueError(f"sim.scenario = {sim.scenario!r}: {exc}") from None
 
 

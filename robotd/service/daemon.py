@@ -48,6 +48,7 @@ from typing import Any
 
 import numpy as np
 
+from hal.camera.config import CameraConfig
 from hal.camera.driver import CameraDriver
 from hal.motors.base import MotorError, MotorsState, create_motor_driver
 from hal.motors.config import MotorsConfig
@@ -73,6 +74,7 @@ from .odometry import Odometry, PoseHistory
 from .safety import Limits, StaleSensors, shape_command
 from .safety_state import EstopSource, SafetyState, resolve_state_dir
 from .sdnotify import Notifier, Watchdog
+from .sim_host import SimHost, SimHostError
 from .summary import RunSummary
 
 log = logging.getLogger("robotd")
@@ -121,7 +123,7 @@ class Daemon:
         self.ready = asyncio.Event()
         self.summary = RunSummary()
         self.stats = LoopStats(config.control.period, config.control.deadline_s)
-        self.rig: Any = None
+        self.sim: SimHost | None = None
         self.motors: MotorSupervisor | None = None
         self.ultrasonic: UltrasonicDriver | None = None
         self.camera: CameraDriver | None = None
@@ -290,6 +292,11 @@ class Daemon:
         await self._open_zenoh()
         self._event("started", f"robotd started (sim {'on: ' + cfg.sim.scenario if cfg.sim.enabled else 'off'})")
         self._report_restart_state()
+        _, security = cfg.zenoh.command_security(cfg.sim.enabled)
+        if security.startswith("open"):
+            self._event("insecure", f"zenoh commands without login or access control ({security}): any local process"
+                        " can drive or e-stop this simulated robot; a real robot needs [zenoh.auth] and [zenoh.acl]",
+                        "warning", {"security": security})
 
         self.motors = MotorSupervisor(
             lambda: create_motor_driver(motors_cfg),
@@ -359,32 +366,13 @@ class Daemon:
                         " configured goal is not driven until cmd/goal or cmd/resume", "warning",
                         {"reason": self.restart_hold})
 
-    async def _start_sim(self) -> tuple[MotorsConfig, UltrasonicConfig, Any]:
-        from firmware_sim.rig import SimRig, SimRigConfig, parse_fault
-
-        cfg = self.config
-        rig_cfg = SimRigConfig(
-            motors=cfg.motors,
-            ultrasonic=cfg.ultrasonic,
-            camera=cfg.camera.driver_config(),
-            camera_model=cfg.camera.model,
-            can_interface="virtual",
-            can_channel=f"robotd-sim-{os.getpid()}-{id(self):x}",
-            tick_period=cfg.sim.tick_period,
-            camera_enabled=cfg.camera.enabled,
-            camera_fps=cfg.sim.camera_fps,
-            seed=cfg.sim.seed,
-        )
+    async def _start_sim(self) -> tuple[MotorsConfig, UltrasonicConfig, CameraConfig | None]:
         try:
-            self.rig = SimRig(load_sim_scenario(cfg.sim), rig_cfg, faults=[parse_fault(f) for f in cfg.sim.faults])
-            await asyncio.to_thread(self.rig.start)
-        except Exception as exc:
-            raise StartupError(f"sim: cannot start the simulated robot: {exc}") from exc
-        drivers = self.rig.driver_configs()
-        interface, channel = self.rig.can_bus
-        log.info("sim: scenario %s; motors on %s:%s, ultrasonic on %s, camera %s", cfg.sim.scenario, interface, channel,
-                 ", ".join(f"{n}={p}" for n, p in self.rig.ultrasonic_ports.items()),
-                 drivers.camera.source if drivers.camera is not None else "off")
+            self.sim = SimHost(self.config, can_channel=f"robotd-sim-{os.getpid()}-{id(self):x}")
+            drivers = await asyncio.to_thread(self.sim.start)
+        except SimHostError as exc:
+            raise StartupError(f"sim: {exc}") from exc
+        log.info("sim: %s", drivers.description)
         return drivers.motors, drivers.ultrasonic, drivers.camera
 
     async def _open_zenoh(self) -> None:
@@ -420,11 +408,6 @@ class Daemon:
         )
         where = cfg.zenoh.listen if cfg.zenoh.mode == "peer" else cfg.zenoh.routers
         log.info("zenoh %s session on %s; commands %s", cfg.zenoh.mode, where, "enabled" if cfg.zenoh.commands_enabled else "disabled")
-        _, security = cfg.zenoh.command_security(cfg.sim.enabled)
-        if security.startswith("open"):
-            self._event("insecure", f"zenoh commands without login or access control ({security}): any local process"
-                        " can drive or e-stop this simulated robot; a real robot needs [zenoh.auth] and [zenoh.acl]",
-                        "warning", {"security": security})
 
     async def _wait_for_sensors(self, timeout: float) -> None:
         assert self._loop is not None and self.ultrasonic is not None
@@ -620,8 +603,8 @@ class Daemon:
 
     # ================================================================== verdicts
     def _verdict(self, now: float) -> None:
-        if self.rig is not None and self.cycle % 5 == 0:
-            truth = self.rig.truth()
+        if self.sim is not None and self.cycle % 5 == 0:
+            truth = self.sim.truth()
             if truth.collided and not self._collision_logged:
                 self._collision_logged = True
                 log.error("sim: collision at t=%.2f s (min clearance %.3f m)", truth.collision_time or truth.time, truth.min_clearance)
@@ -760,10 +743,10 @@ class Daemon:
         if self.ultrasonic is not None:
             self.ultrasonic.close()
         self.controller.runner.close()
-        if self.rig is not None:
+        if self.sim is not None:
             with contextlib.suppress(Exception):
-                axes = self.rig.odrive.snapshot()["axes"]
-                log.info("sim: twin axes after stop: %s", ", ".join(f"node {n} {a['state']}" for n, a in axes.items()))
+                axes = self.sim.axis_states()
+                log.info("sim: twin axes after stop: %s", ", ".join(f"node {n} {s}" for n, s in axes.items()))
         stop_s = loop.time() - t0
         self._build_summary(loop.time())
         self._event("shutdown", f"robotd stopped ({reason}); wheels stopped and axes idle in {stop_s:.2f} s",
@@ -773,9 +756,9 @@ class Daemon:
         if self.recorder is not None:
             with contextlib.suppress(Exception):
                 self.recorder.close()
-        if self.rig is not None:
+        if self.sim is not None:
             with contextlib.suppress(Exception):
-                await asyncio.to_thread(self.rig.stop)
+                await asyncio.to_thread(self.sim.stop)
         if self._clean_exit():
             self.safety_state.mark_clean_exit()
         self.notifier.close()
@@ -833,9 +816,9 @@ class Daemon:
         pose = self.odometry.pose
         if self.goal is not None:
             s.final_goal_distance_m = math.hypot(self.goal.x - pose[0], self.goal.y - pose[1])
-        if self.rig is not None:
+        if self.sim is not None:
             with contextlib.suppress(Exception):
-                truth = self.rig.truth()
+                truth = self.sim.truth()
                 s.path_length_m, s.path_length_source = truth.distance_travelled, "simulator truth"
                 s.min_clearance_m = truth.min_clearance if math.isfinite(truth.min_clearance) else None
                 s.collided = truth.collided

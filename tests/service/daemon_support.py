@@ -165,7 +165,8 @@ class RunningDaemon:
     @property
     def rig(self) -> Any:
         assert self.daemon is not None
-        return self.daemon.rig
+        assert self.daemon.sim is not None
+        return self.daemon.sim.rig
 
 
 def wait_for(condition: Callable[[], bool], timeout: float = 30.0) -> bool:
