@@ -27,6 +27,7 @@ import numpy as np
 from firmware_sim.world import Scenario, World
 from firmware_sim.world.reference_path import ReferencePath
 from robotd.planning.controller import Controller
+from robotd.planning.goal_checker import check_goal
 from robotd.planning.kinematics import wheels_to_twist
 from robotd.planning.obstacles import FloatArray, ObstacleSet
 from robotd.planning.params import ControllerParams
@@ -131,7 +132,7 @@ def run_episode(
 
     record_row()
     while True:
-        if world.goal_distance() <= g.tolerance:
+        if check_goal(world.robot_pose, goal, params.yaw_tolerance).reached:  # the daemon's rule, on the truth
             status, time_to_goal = "reached", world.time
             break
         if world.time >= scenario.time_limit - 1e-9:

@@ -58,6 +58,7 @@ from robotd.perception.camera_model import CameraModel
 from robotd.perception.camera_obstacles import CameraObstacleDetector
 from robotd.perception.pipeline import PerceptionPipeline
 from robotd.planning.controller import Controller
+from robotd.planning.goal_checker import GoalChecker
 from robotd.planning.kinematics import wheels_to_twist
 from robotd.planning.obstacles import ObstacleSet
 from robotd.planning.plan_runner import ProcessRunner, ThreadRunner
@@ -138,6 +139,7 @@ class Daemon:
         self.odometry = Odometry(config.motors.transmission.wheel_radius, robot.half_track, config.initial_pose_tuple,
                                  max_wheel_speed=robot.wheel_speed_max)
         self.pose_history = PoseHistory()
+        self.goal_checker = GoalChecker(config.planning.yaw_tolerance)
         self.stale = StaleSensors(config.safety, camera_enabled=config.camera.enabled)
         self.safety_state = SafetyState(resolve_state_dir(config.safety.state_dir))
         self.restart_hold = ""  # why robotd came up disarmed after an unclean exit ("" : it did not)
@@ -547,7 +549,7 @@ class Daemon:
         # ---- decide
         goal = None if self.motors.estopped or self.safety_state.latched else self.goal
         cmd = self.controller.step(Observation(now, pose, wheel_speeds, obstacles, goal))
-        self._follow(cmd)
+        self._follow(cmd, pose)
         max_delta = cfg.planning.robot.wheel_accel_max * cfg.control.period
         u = shape_command(cmd.wheel_speeds, self.last_command, limits, max_delta)
         if not self.motors.ready:
@@ -561,11 +563,11 @@ class Daemon:
         self._status(now, pose, v)
         return cmd.diagnostics.step_ms
 
-    def _follow(self, cmd: Command) -> None:
-        """Events from what the controller says about the goal."""
+    def _follow(self, cmd: Command, pose: np.ndarray) -> None:
+        """Goal events: reached by the shared goal checker (odometry pose), unreachable by the controller."""
         if self.goal is None:
             return
-        if cmd.status == "goal_reached" and not self.goal_reached:
+        if self.goal_checker.check(pose, self.goal).reached and not self.goal_reached:
             self.goal_reached = True
             self._time_to_goal = time.monotonic() - self._goal_since
             g = self.goal
