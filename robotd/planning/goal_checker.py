@@ -18,7 +18,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import StrEnum
 
+import numpy as np
+import numpy.typing as npt
+
 from .types import Goal
+
+Pose = Sequence[float] | npt.NDArray[np.float64]
 
 
 class GoalStatus(StrEnum):
@@ -43,7 +48,7 @@ class GoalCheck:
         return self.status is GoalStatus.REACHED
 
 
-def check_goal(pose: Sequence[float], goal: Goal | None, yaw_tolerance: float) -> GoalCheck:
+def check_goal(pose: Pose, goal: Goal | None, yaw_tolerance: float) -> GoalCheck:
     """The rule, without memory. pose: (x, y, yaw); a non-finite pose never reaches anything."""
     if goal is None:
         return GoalCheck(GoalStatus.NO_GOAL, math.inf, None)
@@ -72,7 +77,7 @@ class GoalChecker:
         self._goal: Goal | None = None
         self._reached = False
 
-    def check(self, pose: Sequence[float], goal: Goal | None) -> GoalCheck:
+    def check(self, pose: Pose, goal: Goal | None) -> GoalCheck:
         if goal != self._goal:
             self._goal, self._reached = goal, False
         result = check_goal(pose, goal, self.yaw_tolerance)

@@ -43,6 +43,7 @@ import math
 import os
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -64,14 +65,15 @@ from robotd.planning.obstacles import ObstacleSet
 from robotd.planning.plan_runner import ProcessRunner, ThreadRunner
 from robotd.planning.types import Command, Goal, Observation
 
-from . import telemetry_builder as tb
-from .commands import Decision, OperatorCommand
 from .camera_worker import CameraWorker
+from .commands import Decision, OperatorCommand
 from .config import DaemonConfig, load_sim_scenario
 from .loop_timing import CycleSchedule, LoopStats
-from .messages import CommandReply, ObstaclesMsg, PlanMsg, now_ns
+from .messages import now_ns
+from .modes import Mode, Outcome, Severity
 from .motor_supervisor import MotorSupervisor
 from .odometry import Odometry, PoseHistory
+from .reporter import CycleReport, HealthSources, Reporter
 from .safety import Limits, StaleSensors, shape_command
 from .safety_state import EstopSource, SafetyState, resolve_state_dir
 from .sdnotify import Notifier, Watchdog
@@ -81,13 +83,25 @@ from .summary import RunSummary
 log = logging.getLogger("robotd")
 
 _STILL = 0.02  # |wheel speed| below this counts as standing [m/s]
-_SEVERITY_LEVEL = {"info": logging.INFO, "warning": logging.WARNING, "error": logging.ERROR}
 
 
 #: exit status of robotd when control cycles kept failing (systemd restarts it: Restart=on-failure)
 EXIT_CYCLE_FAILURES = 7
 #: deadline misses in a row that make a ``loop_late`` event
 LATE_STREAK = 3
+
+
+@dataclass(frozen=True)
+class Reading:
+    """One cycle's inputs: stamp [ns since the epoch], the motors' state, pose (x, y, yaw) in odom,
+    measured rim speeds [m/s] (NaN: stale encoder), twist (v [m/s], omega [rad/s]), obstacles (odom)."""
+
+    stamp: int
+    motors_state: MotorsState
+    pose: np.ndarray
+    wheel_speeds: np.ndarray
+    twist: tuple[float, float]
+    obstacles: ObstacleSet
 
 
 class StartupError(RuntimeError):
@@ -139,6 +153,7 @@ class Daemon:
         self.odometry = Odometry(config.motors.transmission.wheel_radius, robot.half_track, config.initial_pose_tuple,
                                  max_wheel_speed=robot.wheel_speed_max)
         self.pose_history = PoseHistory()
+        self.reporter = Reporter(config, self.notifier)
         self.goal_checker = GoalChecker(config.planning.yaw_tolerance)
         self.stale = StaleSensors(config.safety, camera_enabled=config.camera.enabled)
         self.safety_state = SafetyState(resolve_state_dir(config.safety.state_dir))
@@ -154,7 +169,7 @@ class Daemon:
         self.goal_reached = False
         self.unreachable_reason = ""
         self.stopped_reason = ""
-        self.mode = "idle"
+        self.mode = Mode.IDLE
         self.reason = ""
         self.cycle = 0
         self.last_command = np.zeros(2)
@@ -164,16 +179,12 @@ class Daemon:
         self._loop: asyncio.AbstractEventLoop | None = None
         self._stop = asyncio.Event()
         self._stop_reason = ""
-        self._outcome = ""
+        self._outcome: Outcome | None = None
         self._outcome_reason = ""
         self._ready_at = 0.0
         self._goal_since = 0.0
         self._time_to_goal: float | None = None
         self._motor_generation = 0
-        self._last_health_t = -math.inf
-        self._last_health_states: tuple[Any, ...] = ()
-        self._last_status = ("", "")
-        self._last_status_t = -math.inf
         self._collision_logged = False
         self._error_logged = 0
 
@@ -252,7 +263,7 @@ class Daemon:
         self.stopped_reason = reason
         self._stop_pending = ""
         text = f"stopped: {reason}; goal dropped" + (f" (cmd/stop {malformed})" if malformed else "")
-        self._event("stopped", text, "warning", {"reason": reason, "malformed": malformed or None})
+        self._event("stopped", text, Severity.WARNING, {"reason": reason, "malformed": malformed or None})
 
     def estop(self, reason: str, malformed: str = "", source: EstopSource = EstopSource.OPERATOR) -> None:
         """Emergency stop: latched and persisted, Estop to the axes now, goal dropped, until resume.
@@ -261,7 +272,7 @@ class Daemon:
         self.safety_state.engage(reason, source)
         self._apply_latch()
         text = f"e-stop ({source}): {reason}; latched until cmd/resume" + (f" (cmd/estop {malformed})" if malformed else "")
-        self._event("estop", text, "error", {"reason": reason, "source": str(source), "malformed": malformed or None,
+        self._event("estop", text, Severity.ERROR, {"reason": reason, "source": str(source), "malformed": malformed or None,
                                              "persisted": self.safety_state.write_errors == 0})
 
     def on_safety_command(self, command: OperatorCommand) -> None:
@@ -304,7 +315,7 @@ class Daemon:
             lambda: create_motor_driver(motors_cfg),
             cfg.safety.motor_fault,
             motors_cfg.heartbeat_timeout,
-            self._report,
+            self.reporter.report,
             disarm_when_idle=cfg.control.disarm_when_idle,
         )
         try:
@@ -361,11 +372,11 @@ class Daemon:
         if st.latch is not None:
             latch = st.latch
             self._event("estop", f"e-stop latched before this start ({latch.source}: {latch.reason}); holding until"
-                        " cmd/resume", "error", {"reason": latch.reason, "source": str(EstopSource.PERSISTED),
+                        " cmd/resume", Severity.ERROR, {"reason": latch.reason, "source": str(EstopSource.PERSISTED),
                                                  "latched_source": str(latch.source), "stamp_ns": latch.stamp_ns})
         if self.restart_hold:
             self._event("restart_hold", f"restarted after an unclean exit: {self.restart_hold}; disarmed, the"
-                        " configured goal is not driven until cmd/goal or cmd/resume", "warning",
+                        " configured goal is not driven until cmd/goal or cmd/resume", Severity.WARNING,
                         {"reason": self.restart_hold})
 
     async def _start_sim(self) -> tuple[MotorsConfig, UltrasonicConfig, CameraConfig | None]:
@@ -394,6 +405,7 @@ class Daemon:
                 raise StartupError(f"--record {self.record_path}: {exc}") from exc
             sinks.append(self.recorder.record)
         self.publisher = await asyncio.to_thread(lambda: TelemetryPublisher(self.session, cfg.robot_id, sinks=sinks))
+        self.reporter.publisher = self.publisher
         assert self._loop is not None
         handler = loop_handler(self._loop, self.decide)
         self.command_server = await asyncio.to_thread(
@@ -404,7 +416,7 @@ class Daemon:
                 handler,
                 enabled=cfg.zenoh.commands_enabled,
                 timeout=cfg.zenoh.command_timeout,
-                on_reply=self._on_reply,
+                on_reply=self.reporter.on_reply,
                 on_safety=self.on_safety_command,
             )
         )
@@ -459,20 +471,20 @@ class Daemon:
         self._late_streak = self._late_streak + 1 if missed else 0
         if self._late_streak == LATE_STREAK:
             self._event("loop_late", f"{LATE_STREAK} control cycles in a row missed their deadline"
-                        f" ({self.config.control.deadline_s * 1e3:.0f} ms): no WATCHDOG=1 while this lasts", "warning",
+                        f" ({self.config.control.deadline_s * 1e3:.0f} ms): no WATCHDOG=1 while this lasts", Severity.WARNING,
                         {"deadline_misses": self.stats.deadline_misses})
 
     def _cycle_failed(self) -> None:
         """One more failed cycle in a row; at control.max_failed_cycles stop and exit non-zero."""
         if self.failed_cycles == 1:
             self._event("cycle_error", f"control cycle {self.cycle} failed ({self._last_cycle_error}); wheels"
-                        f" commanded to zero, no WATCHDOG=1", "error", {"cycle": self.cycle, "error": self._last_cycle_error})
+                        f" commanded to zero, no WATCHDOG=1", Severity.ERROR, {"cycle": self.cycle, "error": self._last_cycle_error})
         limit = self.config.control.max_failed_cycles
         if self.failed_cycles < limit or self.exit_code:
             return
         self.exit_code = EXIT_CYCLE_FAILURES
         self._event("cycle_failures", f"{self.failed_cycles} control cycles in a row failed; wheels stopped, exiting"
-                    f" with status {EXIT_CYCLE_FAILURES} for a restart", "error",
+                    f" with status {EXIT_CYCLE_FAILURES} for a restart", Severity.ERROR,
                     {"failed_cycles": self.failed_cycles, "exit_code": EXIT_CYCLE_FAILURES})
         self.request_stop(f"{self.failed_cycles} consecutive failed control cycles")
 
@@ -496,14 +508,22 @@ class Daemon:
         return step_ms
 
     def _cycle(self, now: float) -> float:
-        assert self.motors is not None and self.ultrasonic is not None and self.pipeline is not None
-        cfg = self.config
+        """read -> update -> write, then report; the controller's step time [ms]."""
         self.cycle += 1
         if self.cycle_hook is not None:
             self.cycle_hook(self)
-        stamp = now_ns()
+        reading = self._read(now)
+        cmd, limits, u = self._update(now, reading)
+        self._write(u)
+        self.mode, self.reason = self._mode(cmd, limits)
+        self._report_cycle(now, reading, cmd, u)
+        return cmd.diagnostics.step_ms
 
-        # ---- read
+    def _read(self, now: float) -> Reading:
+        """The newest motor state, odometry, ultrasonic ranges and camera detection -> obstacles."""
+        assert self.motors is not None and self.ultrasonic is not None and self.pipeline is not None
+        cfg = self.config
+        stamp = now_ns()
         ms = self.motors.state()
         self.last_state = ms
         if self.motors.generation != self._motor_generation:  # a fresh driver: positions restart
@@ -511,18 +531,23 @@ class Daemon:
             self.odometry.rebase()
         max_age = cfg.safety.encoders.max_age  # an old estimate is no measurement: skipped, NaN
         fresh = [w.encoder_age <= max_age for w in (ms.left, ms.right)]
-        positions = [w.position if ok else None for w, ok in zip((ms.left, ms.right), fresh)]
+        positions = [w.position if ok else None for w, ok in zip((ms.left, ms.right), fresh, strict=True)]
         self.odometry.update(positions[0], positions[1], now)
         pose = self.odometry.pose
         self.pose_history.add(now, pose)
-        wheel_speeds = np.array([_or_nan(w.velocity) if ok else math.nan for w, ok in zip((ms.left, ms.right), fresh)])
+        wheel_speeds = np.array([_or_nan(w.velocity) if ok else math.nan
+                                 for w, ok in zip((ms.left, ms.right), fresh, strict=True)])
         v, w = (float(x) for x in wheels_to_twist(wheel_speeds, cfg.planning.robot.half_track))
         ranges = self.ultrasonic.ranges(now)
         detection = self.camera_worker.take() if self.camera_worker is not None else None
         obstacles = self.pipeline.update_with_detection(now, pose, ranges, detection)
         self.last_obstacles = obstacles
+        return Reading(stamp, ms, pose, wheel_speeds, (v, w), obstacles)
 
-        # ---- safety
+    def _update(self, now: float, r: Reading) -> tuple[Command, Limits, np.ndarray]:
+        """Safety policies, motor supervision, the controller's step: (command, limits, wheel speeds to send)."""
+        assert self.motors is not None and self.ultrasonic is not None
+        cfg = self.config
         if self._stop_pending:
             self.stop_motion(self._stop_pending)
         if self.safety_state.latched and not self.motors.estopped:
@@ -530,13 +555,14 @@ class Daemon:
         limits = Limits()
         us_ages = {name: port.health.age(now) for name, port in self.ultrasonic.ports.items()}
         cam_age = self.camera.health.age(now) if self.camera is not None else None
+        ms = r.motors_state
         encoder_age = max(ms.left.encoder_age, ms.right.encoder_age)
         for change in self.stale.evaluate(us_ages, cam_age, encoder_age, limits):
-            self._stale_event(change)
+            self.reporter.stale_event(change)
         driving = self.goal is not None and not self.goal_reached and not self.unreachable_reason
         at_start = cfg.control.activate == "at_start" and not self.restart_hold
         want_armed = not self.motors.estopped and not self.safety_state.latched and (driving or at_start)
-        still = bool(np.all(np.nan_to_num(np.abs(wheel_speeds)) < _STILL) and np.all(np.abs(self.last_command) < 1e-3))
+        still = bool(np.all(np.nan_to_num(np.abs(r.wheel_speeds)) < _STILL) and np.all(np.abs(self.last_command) < 1e-3))
         self.motors.update(now, ms, want_armed=want_armed, wheels_still=still)
         if self.motors.axis_estop and not self.safety_state.latched:  # the axes' own ESTOP_REQUESTED
             self.safety_state.engage(self.motors.axis_estop, EstopSource.BUS)
@@ -546,22 +572,29 @@ class Daemon:
         elif self.motors.fault or self.motors.latched:
             limits.stop(f"motor fault: {self.motors.fault or 'latched'}")
 
-        # ---- decide
         goal = None if self.motors.estopped or self.safety_state.latched else self.goal
-        cmd = self.controller.step(Observation(now, pose, wheel_speeds, obstacles, goal))
-        self._follow(cmd, pose)
+        cmd = self.controller.step(Observation(now, r.pose, r.wheel_speeds, r.obstacles, goal))
+        self._follow(cmd, r.pose)
         max_delta = cfg.planning.robot.wheel_accel_max * cfg.control.period
         u = shape_command(cmd.wheel_speeds, self.last_command, limits, max_delta)
         if not self.motors.ready:
             u = np.zeros(2)  # still written while the driver is active: it feeds the axes' watchdog
+        return cmd, limits, u
+
+    def _write(self, u: np.ndarray) -> None:
+        """The wheel command [m/s] to the motors (also what feeds the axes' watchdog)."""
+        assert self.motors is not None
         self.motors.send(float(u[0]), float(u[1]))
         self.last_command = u
 
-        # ---- report
-        self.mode, self.reason = self._mode(cmd, limits)
-        self._publish(stamp, now, ms, pose, (v, w), wheel_speeds, u, cmd)
-        self._status(now, pose, v)
-        return cmd.diagnostics.step_ms
+    def _report_cycle(self, now: float, r: Reading, cmd: Command, u: np.ndarray) -> None:
+        assert self.motors is not None and self.ultrasonic is not None and self.pipeline is not None
+        report = CycleReport(r.stamp, now, self.cycle, r.motors_state, r.pose, r.twist, r.wheel_speeds, u, cmd,
+                             r.obstacles, self.mode, self.reason, self.goal)
+        health = HealthSources(self.motors, self.ultrasonic, self.camera, self.camera_worker, self.pipeline,
+                               self.controller, self.stale, self.odometry, self.stats, self.watchdog,
+                               self.command_server, self.unreachable_reason, self.counters["cycle_errors"])
+        self.reporter.cycle(report, health)
 
     def _follow(self, cmd: Command, pose: np.ndarray) -> None:
         """Goal events: reached by the shared goal checker (odometry pose), unreachable by the controller."""
@@ -576,32 +609,31 @@ class Daemon:
         elif cmd.status == "unreachable" and not self.unreachable_reason:
             self.unreachable_reason = cmd.diagnostics.reason or "no collision-free path"
             g = self.goal
-            self._event("goal_unreachable", f"goal ({g.x:g}, {g.y:g}) unreachable: {self.unreachable_reason}", "warning",
+            self._event("goal_unreachable", f"goal ({g.x:g}, {g.y:g}) unreachable: {self.unreachable_reason}", Severity.WARNING,
                         {"x": g.x, "y": g.y, "reason": self.unreachable_reason})
 
-    def _mode(self, cmd: Command, limits: Limits) -> tuple[str, str]:
+    def _mode(self, cmd: Command, limits: Limits) -> tuple[Mode, str]:
         assert self.motors is not None
         if self.motors.estopped or self.safety_state.latched:
             latch = self.safety_state.latch
-            return "estop", f"e-stop latched ({latch.source}: {latch.reason}): send cmd/resume" if latch else \
+            return Mode.ESTOP, f"e-stop latched ({latch.source}: {latch.reason}): send cmd/resume" if latch else \
                 "e-stop latched: send cmd/resume"
         if self.motors.fault or self.motors.latched:
-            return "fault", f"motors: {self.motors.fault or 'fault latched: send cmd/resume'}"
+            return Mode.FAULT, f"motors: {self.motors.fault or 'fault latched: send cmd/resume'}"
         if self.goal is None:
             if self.restart_hold:
-                return "idle", f"disarmed after a restart: {self.restart_hold}; send cmd/goal or cmd/resume"
-            return ("stopped", self.stopped_reason) if self.stopped_reason else ("idle", "")
+                return Mode.IDLE, f"disarmed after a restart: {self.restart_hold}; send cmd/goal or cmd/resume"
+            return (Mode.STOPPED, self.stopped_reason) if self.stopped_reason else (Mode.IDLE, "")
         if self.unreachable_reason:
-            return "unreachable", self.unreachable_reason
+            return Mode.UNREACHABLE, self.unreachable_reason
         if self.goal_reached:
-            return "goal_reached", ""
+            return Mode.GOAL_REACHED, ""
         if limits.hold:
-            return "braking", limits.reason
+            return Mode.BRAKING, limits.reason
         if not self.motors.ready:
-            return "navigating", "arming the motors"
+            return Mode.NAVIGATING, "arming the motors"
         reason = "; ".join(r for r in (cmd.diagnostics.reason, limits.reason) if r)
-        status = cmd.status if cmd.status in ("navigating", "braking") else "navigating"
-        return status, reason
+        return (Mode.BRAKING if cmd.status == Mode.BRAKING else Mode.NAVIGATING), reason
 
     # ================================================================== verdicts
     def _verdict(self, now: float) -> None:
@@ -611,125 +643,25 @@ class Daemon:
                 self._collision_logged = True
                 log.error("sim: collision at t=%.2f s (min clearance %.3f m)", truth.collision_time or truth.time, truth.min_clearance)
                 if self.until_goal:
-                    self._finish("collision", f"footprint contact at t={truth.collision_time or truth.time:.2f} s")
+                    self._finish(Outcome.COLLISION, f"footprint contact at t={truth.collision_time or truth.time:.2f} s")
         if not self.until_goal or self._outcome:
             return
         if self.goal_reached:
-            self._finish("reached", "")
+            self._finish(Outcome.REACHED, "")
         elif self.unreachable_reason:
-            self._finish("unreachable", self.unreachable_reason)
+            self._finish(Outcome.UNREACHABLE, self.unreachable_reason)
         elif self.timeout is not None and now - self._ready_at > self.timeout:
-            self._finish("timeout", f"no verdict within {self.timeout:g} s")
+            self._finish(Outcome.TIMEOUT, f"no verdict within {self.timeout:g} s")
 
-    def _finish(self, outcome: str, reason: str) -> None:
+    def _finish(self, outcome: Outcome, reason: str) -> None:
         if not self._outcome:
             self._outcome, self._outcome_reason = outcome, reason
             self.request_stop(f"--until-goal: {outcome}")
 
-    # ================================================================== telemetry and events
-    def _publish(self, stamp: int, now: float, ms: MotorsState, pose: np.ndarray, twist: tuple[float, float],
-                 wheel_speeds: np.ndarray, u: np.ndarray, cmd: Command) -> None:
-        pub, cfg, rid = self.publisher, self.config, self.config.robot_id
-        if pub is None:
-            return
-        tcfg = cfg.telemetry
-        pub.publish("state", tb.state_msg(
-            rid, stamp, pose=pose, twist=twist, wheel_speeds=wheel_speeds, wheel_command=u, mode=self.mode,
-            reason=self.reason, goal=self.goal, step_ms=cmd.diagnostics.step_ms, cycle=self.cycle))
-        if self.cycle % tcfg.obstacles_every == 0:
-            pub.publish("obstacles", ObstaclesMsg.from_obstacle_set(rid, stamp, self.last_obstacles))
-        if self.cycle % tcfg.plan_every == 0 or cmd.diagnostics.replanned:
-            pub.publish("plan", PlanMsg.from_diagnostics(rid, stamp, cmd.diagnostics))
-        if self.cycle % tcfg.ultrasonic_every == 0 and self.ultrasonic is not None:
-            pub.publish("sensors/ultrasonic", tb.ultrasonic_msg(rid, stamp, self.ultrasonic, now))
-        states = self._component_states(now, ms)
-        if states != self._last_health_states or now - self._last_health_t >= tcfg.health_period:
-            self._last_health_states, self._last_health_t = states, now
-            pub.publish("health", tb.health_msg(rid, stamp, self._components(now, ms), self.stats, pub.stats()))
-
-    def _component_states(self, now: float, ms: MotorsState) -> tuple[Any, ...]:
-        """What decides whether health changed (cheap: no counters, no percentiles)."""
-        assert self.motors is not None and self.ultrasonic is not None
-        parts: list[Any] = [ms.health.get("state"), bool(self.motors.fault), bool(self.unreachable_reason),
-                            "encoders" in self.stale.stale]
-        parts.extend(port.health.state(now) for port in self.ultrasonic.ports.values())
-        if self.camera is not None:
-            parts.append(self.camera.health.state(now))
-        return tuple(parts)
-
-    def _components(self, now: float, ms: MotorsState) -> list[dict[str, Any]]:
-        assert self.motors is not None and self.ultrasonic is not None and self.pipeline is not None
-        comps: list[dict[str, Any]] = []
-        motors = dict(ms.health)
-        counters = dict(motors.get("counters") or {})
-        counters.update({f"supervisor.{k}": v for k, v in self.motors.counters.items()})
-        motors["counters"] = counters
-        if self.motors.fault and motors.get("state") != "fault":
-            motors["state"], motors["fault"] = "fault", self.motors.fault
-        comps.append(motors)
-        comps.extend(self.ultrasonic.health_snapshot(now))
-        if self.camera is not None:
-            comps.append(self.camera.health.snapshot(now))
-        perception = dict(self.pipeline.stats)
-        perception.update({f"tracker.{k}": v for k, v in self.pipeline.tracker.stats.items()})
-        if self.camera_worker is not None:
-            perception.update(self.camera_worker.counters_snapshot())
-        comps.append(tb.component("perception", counters=perception))
-        comps.append(tb.component(
-            "planner",
-            "fault" if self.unreachable_reason else "ok",
-            fault=self.unreachable_reason or None,
-            counters={"plan_failures": self.controller.failures},
-        ))
-        odo_state = "stale" if "encoders" in self.stale.stale else "ok"
-        comps.append(tb.component("odometry", odo_state, counters=dict(self.odometry.counters)))
-        loop_counters = self.stats.counters()
-        loop_counters["cycle_errors"] = self.counters["cycle_errors"]
-        loop_counters["watchdog_pings"] = self.watchdog.pings
-        loop_counters["watchdog_withheld"] = self.watchdog.withheld
-        comps.append(tb.component("control_loop", counters=loop_counters))
-        if self.command_server is not None:
-            comps.append(tb.component("commands", counters=self.command_server.stats()))
-        return comps
-
-    def _event(self, kind: str, message: str, severity: str = "info", data: dict[str, Any] | None = None) -> None:
-        log.log(_SEVERITY_LEVEL.get(severity, logging.INFO), "event %s: %s", kind, message)
-        if self.publisher is not None:
-            self.publisher.publish("events", tb.event_msg(self.config.robot_id, now_ns(), kind, message, severity, data))
-
-    def _report(self, kind: str, message: str, severity: str, data: dict[str, Any]) -> None:
-        self._event(kind, message, severity, data)
-
-    def _stale_event(self, change: Any) -> None:
-        if change.stale:
-            heard = "never heard" if math.isinf(change.age) else f"{change.age:.2f} s old"
-            what = "stopping" if change.action == "stop" else "slowing down"
-            self._event("sensor_stale", f"{change.component} stale ({heard}): {what}", "warning",
-                        {"component": change.component, "action": change.action})
-        else:
-            self._event("sensor_recovered", f"{change.component} fresh again", "info", {"component": change.component})
-
-    def _on_reply(self, reply: CommandReply) -> None:
-        """Command server thread: a rejected command becomes an event (the publisher is thread-safe)."""
-        if reply.status == "rejected" and self.publisher is not None:
-            self.publisher.publish("events", tb.event_msg(
-                self.config.robot_id, now_ns(), "command_rejected", f"cmd/{reply.command} rejected: {reply.reason}",
-                "warning", {"command": reply.command, "reason": reply.reason}))
-
-    def _status(self, now: float, pose: np.ndarray, v: float) -> None:
-        key = (self.mode, self.reason)
-        if key == self._last_status and now - self._last_status_t < self.config.telemetry.status_period:
-            return
-        self._last_status, self._last_status_t = key, now
-        text = self.mode
-        if self.goal is not None and self.mode in ("navigating", "braking"):
-            d = math.hypot(self.goal.x - pose[0], self.goal.y - pose[1])
-            text = f"{self.mode} to ({self.goal.x:g}, {self.goal.y:g}): {d:.1f} m to go at {v:.2f} m/s"
-        elif self.mode == "idle":
-            text = "idle: waiting for a goal"
-        if self.reason:
-            text += f" ({self.reason})"
-        self.notifier.status(text[:200])
+    # ================================================================== events
+    def _event(self, kind: str, message: str, severity: Severity | str = Severity.INFO,
+               data: dict[str, Any] | None = None) -> None:
+        self.reporter.event(kind, message, severity, data)
 
     # ================================================================== shutdown
     async def _shutdown(self) -> None:
@@ -806,7 +738,7 @@ class Daemon:
         if self._outcome:
             s.outcome, s.reason = self._outcome, self._outcome_reason
         else:
-            s.outcome = "interrupted" if self.until_goal else "stopped"
+            s.outcome = Outcome.INTERRUPTED if self.until_goal else Outcome.STOPPED
             s.reason = self._stop_reason
         s.run_time_s = max(0.0, now - self._ready_at) if self._ready_at else 0.0
         s.time_to_goal_s = self._time_to_goal

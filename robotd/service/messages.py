@@ -23,6 +23,8 @@ from pydantic import BaseModel, ConfigDict, Field
 from robotd.planning.obstacles import ObstacleSet
 from robotd.planning.types import Diagnostics
 
+from .modes import Mode, Severity
+
 SCHEMA_VERSION = 1
 
 #: A robot id is one zenoh key chunk without wildcards or special characters.
@@ -30,7 +32,6 @@ ROBOT_ID_PATTERN = r"^[A-Za-z0-9_\-]{1,64}$"
 _ROBOT_ID_RE = re.compile(ROBOT_ID_PATTERN)
 
 ComponentState = Literal["ok", "stale", "fault", "down"]
-Mode = Literal["idle", "navigating", "goal_reached", "braking", "unreachable", "stopped", "estop", "fault"]
 EventKind = Literal[
     "started",
     "ready",
@@ -250,7 +251,7 @@ class EventMsg(_Message):
     """``events``: one message per event, as it happens."""
 
     kind: EventKind = Field(description="what happened")
-    severity: Literal["info", "warning", "error"] = Field("info", description="how much it matters")
+    severity: Severity = Field(Severity.INFO, description="how much it matters")
     message: str = Field(description="one human-readable line")
     data: dict[str, float | int | str | bool | None] = Field(
         default_factory=dict, description="event details, e.g. goal x, y; fault component"

@@ -21,14 +21,17 @@ import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-EXIT_CODES = {"reached": 0, "stopped": 0, "interrupted": 6, "unreachable": 3, "collision": 4, "timeout": 5}
+from .modes import Outcome
+
+EXIT_CODES = {Outcome.REACHED: 0, Outcome.STOPPED: 0, Outcome.INTERRUPTED: 6, Outcome.UNREACHABLE: 3,
+              Outcome.COLLISION: 4, Outcome.TIMEOUT: 5}
 
 
 @dataclass
 class RunSummary:
     """What a run did. Times [s], lengths [m], step/cycle times [ms]; None: not known."""
 
-    outcome: str = "stopped"
+    outcome: Outcome = Outcome.STOPPED
     reason: str = ""
     run_time_s: float = 0.0
     time_to_goal_s: float | None = None
@@ -52,7 +55,7 @@ class RunSummary:
 
     @property
     def exit_code(self) -> int:
-        return EXIT_CODES.get(self.outcome, 1)
+        return EXIT_CODES.get(Outcome(self.outcome), 1)
 
     def as_dict(self) -> dict[str, Any]:
         out = asdict(self)

@@ -60,5 +60,5 @@ def test_every_field_is_documented(model: type[BaseModel]) -> None:
 def test_every_event_kind_and_mode_is_documented() -> None:
     from typing import get_args
 
-    for value in (*get_args(messages.EventKind), *get_args(messages.Mode)):
+    for value in (*get_args(messages.EventKind), *(m.value for m in messages.Mode)):
         assert f"`{value}`" in DOC, value
