@@ -6,9 +6,9 @@
 - `MotorFaultMonitor`: heartbeat loss, axis errors, or an axis that should be armed and is not,
   read from the motor driver's wheel states; the loop stops the robot while a fault stands and
   re-arms it per `MotorFaultPolicy`.
-- `shape_command`: the last word on the wheel speeds: a hold brakes to zero, a cap scales both
-  wheels down together (the curvature is kept), and the change per cycle is limited to the wheel
-  acceleration, so caps coming and going never make the wheels jump.
+- `shape_command`: the last word on the wheel speeds: a hold commands zero at once, a cap scales
+  both wheels down together at once (the curvature is kept), and otherwise the change per cycle is
+  limited to the wheel acceleration, so a cap going away never makes the wheels jump.
 
 Units: seconds, m/s rim speeds [left, right].
 """
@@ -168,13 +168,18 @@ def cap_wheels(u: ArrayLike, cap: float | None) -> FloatArray:
 def shape_command(
     u: ArrayLike, last: ArrayLike, limits: Limits, max_delta: float
 ) -> FloatArray:
-    """The wheel speeds [m/s] to send: zero under a hold, capped, and within max_delta [m/s] of
-    `last` (the previous command) per wheel. Non-finite input becomes zero."""
+    """The wheel speeds [m/s] to send: zero at once under a hold, otherwise within max_delta [m/s]
+    of `last` (the previous command) per wheel, then capped at once. Non-finite input becomes zero.
+
+    A hold or a cap is not rate-limited (as Nav2's collision monitor acts after the velocity
+    smoother): it takes effect in the cycle that decides it, and the axes' own current and ramp
+    limits bound the deceleration."""
+    if limits.hold:
+        return np.zeros(2)
     w = np.asarray(u, dtype=float).reshape(2)
-    if not np.all(np.isfinite(w)) or limits.hold:
+    if not np.all(np.isfinite(w)):
         w = np.zeros(2)
-    w = cap_wheels(w, limits.cap)
     prev = np.asarray(last, dtype=float).reshape(2)
     if not np.all(np.isfinite(prev)):
         prev = np.zeros(2)
-    return np.clip(w, prev - max_delta, prev + max_delta)
+    return cap_wheels(np.clip(w, prev - max_delta, prev + max_delta), limits.cap)

@@ -84,11 +84,12 @@ def test_shape_command_hold_cap_rate_limit_and_nan() -> None:
     assert shape_command([0.5, 0.5], [0.0, 0.0], none, 0.15) == pytest.approx([0.15, 0.15])  # ramps up
     hold = Limits()
     hold.stop("x")
-    assert shape_command([0.5, 0.5], [0.4, 0.3], hold, 0.15) == pytest.approx([0.25, 0.15])  # brakes at the limit
+    assert shape_command([0.5, 0.5], [0.4, 0.3], hold, 0.15) == pytest.approx([0.0, 0.0])  # zero at once
     assert shape_command([0.5, 0.5], [0.1, 0.0], hold, 0.15) == pytest.approx([0.0, 0.0])
     slow = Limits()
     slow.slow(0.2, "y")
     assert shape_command([0.4, 0.2], [0.4, 0.2], slow, 1.0) == pytest.approx([0.2, 0.1])  # curvature kept
+    assert shape_command([0.5, 0.5], [0.5, 0.5], slow, 0.15) == pytest.approx([0.2, 0.2])  # capped at once
     assert shape_command([math.nan, 0.3], [0.1, 0.1], none, 0.15) == pytest.approx([0.0, 0.0])
     assert shape_command([0.3, 0.3], [math.nan, 0.0], none, 0.15) == pytest.approx([0.15, 0.15])
     assert cap_wheels([-0.4, 0.2], 0.1) == pytest.approx([-0.1, 0.05])
