@@ -37,12 +37,23 @@ STANDALONE_MOTORS = MotorsConfig(interface="socketcan", channel="vcan0")
 SUMMARY_SCHEMA = "firmware-sim/summary/1"
 
 
+def _version() -> str:
+    """The installed distribution's version (robotd/__init__.py, the one source), without importing robotd."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("robotd")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="firmware-sim",
         description="Run the robot's twin (ODrive CAN motors, pty ultrasonic sensors, MJPEG camera, "
         "world physics) for one scenario until SIGTERM/SIGINT.",
     )
+    p.add_argument("--version", action="version", version=f"firmware-sim {_version()}")
     p.add_argument("--scenario", required=True, metavar="NAME|PATH|random:SEED:DENSITY",
                    help="a shipped scenario (env1, env2, env3, u_trap, ...), a scenario TOML file, or a random field")
     p.add_argument("--config", metavar="ROBOTD_TOML",

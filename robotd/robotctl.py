@@ -18,6 +18,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from robotd import __version__
 from robotd.service.messages import COMMANDS, valid_robot_id
 from robotd.service.zenoh_config import DEFAULT_LISTEN, ZenohConfigError, client_config, read_password
 
@@ -340,35 +341,62 @@ def _positive(value: str) -> float:
     return v
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="robotctl", description=__doc__.splitlines()[0])
-    conn = argparse.ArgumentParser(add_help=False)
-    conn.add_argument(
-        "--connect",
-        action="append",
-        metavar="ENDPOINT",
-        help=f"zenoh endpoint of the robot or a router (repeatable; default {DEFAULT_LISTEN})",
+def _connection_options(parser: argparse.ArgumentParser, *, sub: bool) -> None:
+    """The connection options, accepted before and after the sub-command.
+
+    On a sub-command's parser the defaults are SUPPRESS, so a value given before the sub-command is
+    kept unless it is given again after it (then the later one wins).
+    """
+
+    def d(value: Any) -> Any:
+        return argparse.SUPPRESS if sub else value
+
+    parser.add_argument(
+        "--connect", action="append", metavar="ENDPOINT", default=d(None),
+        help=f"zenoh endpoint of the robot or a router (repeatable; default $ROBOTCTL_CONNECT, comma-separated, "
+        f"else {DEFAULT_LISTEN})",
     )
-    conn.add_argument("--robot-id", type=_robot_id, default=os.environ.get("ROBOTCTL_ROBOT_ID", "robot1"))
-    conn.add_argument("--user", default=os.environ.get("ROBOTCTL_USER"), help="zenoh user name")
-    pw = conn.add_mutually_exclusive_group()
-    pw.add_argument("--password", help="zenoh password (visible to other users: prefer the alternatives)")
-    pw.add_argument("--password-file", type=Path, help="file whose first line is the password")
-    conn.add_argument("--timeout", type=_positive, default=2.0, help="seconds to wait for an answer (default 2)")
+    parser.add_argument("--robot-id", type=_robot_id, metavar="ID",
+                        default=d(os.environ.get("ROBOTCTL_ROBOT_ID", "robot1")),
+                        help="robot whose robot/<ID>/ keys to use (default $ROBOTCTL_ROBOT_ID, else robot1)")
+    parser.add_argument("--user", default=d(os.environ.get("ROBOTCTL_USER")),
+                        help="zenoh user name (default $ROBOTCTL_USER, else none: no authentication)")
+    pw = parser.add_mutually_exclusive_group()
+    pw.add_argument("--password", default=d(None),
+                    help="zenoh password (visible to other users: prefer --password-file or $ROBOTCTL_PASSWORD, "
+                    "the default with --user)")
+    pw.add_argument("--password-file", type=Path, default=d(None), metavar="FILE",
+                    help="file whose first line is the password (default: none)")
+    parser.add_argument("--timeout", type=_positive, default=d(2.0), metavar="S",
+                        help="seconds to wait for an answer (default 2)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="robotctl", description=__doc__.splitlines()[0],
+        epilog="Connection options go before or after the command. Exit status: 0 done, 1 rejected by the robot, "
+        "2 bad usage or file, 3 no answer.",
+    )
+    parser.add_argument("--version", action="version", version=f"robotctl {__version__}")
+    _connection_options(parser, sub=False)
+    conn = argparse.ArgumentParser(add_help=False)
+    _connection_options(conn, sub=True)
 
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     p = sub.add_parser("status", parents=[conn], help="print the robot's state and health once")
     p.set_defaults(func=cmd_status)
     p = sub.add_parser("watch", parents=[conn], help="live view of state and health (Ctrl-C exits)")
-    p.add_argument("--refresh", type=_positive, default=0.2, help="seconds between redraws")
-    p.add_argument("--duration", type=_positive, default=None, help="stop after this many seconds")
-    p.add_argument("--stale-after", type=_positive, default=1.0, help="mark state older than this STALE [s]")
+    p.add_argument("--refresh", type=_positive, default=0.2, metavar="S", help="seconds between redraws (default 0.2)")
+    p.add_argument("--duration", type=_positive, default=None, metavar="S",
+                   help="stop after this many seconds (default: until Ctrl-C)")
+    p.add_argument("--stale-after", type=_positive, default=1.0, metavar="S",
+                   help="mark state older than this STALE (default 1.0 s)")
     p.set_defaults(func=cmd_watch)
     p = sub.add_parser("goal", parents=[conn], help="drive to X Y [m] in the odom frame")
     p.add_argument("x", type=float, help="goal x [m]")
     p.add_argument("y", type=float, help="goal y [m]")
-    p.add_argument("--yaw", type=float, help="final heading [rad]")
-    p.add_argument("--tolerance", type=float, help="arrival radius [m]")
+    p.add_argument("--yaw", type=float, help="final heading [rad] (default: any)")
+    p.add_argument("--tolerance", type=float, help="arrival radius [m] (default: the robot's goal_policy)")
     p.set_defaults(func=cmd_goal)
     for name, text in (
         ("stop", "brake to a stop and drop the goal"),
@@ -377,21 +405,28 @@ def build_parser() -> argparse.ArgumentParser:
     ):
         assert name in COMMANDS
         p = sub.add_parser(name, parents=[conn], help=text)
-        p.add_argument("--reason", default="", help="free text for the robot's log")
+        p.add_argument("--reason", default="", help="free text for the robot's log (default: empty)")
         p.set_defaults(func=_simple(name))
-    p = sub.add_parser("plot", help="draw a recorded run (MCAP) to a PNG")
-    p.add_argument("file", type=Path, help="MCAP file written by robotd --record")
-    p.add_argument("-o", "--output", type=Path, required=True, help="PNG to write")
-    p.add_argument("--robot-id", dest="robot_id_filter", type=_robot_id, default=None, help="only this robot")
-    p.add_argument("--dpi", type=int, default=100)
+    p = sub.add_parser("plot", help="draw a recorded run (MCAP) to a PNG (needs the 'plot' extra: matplotlib)")
+    p.add_argument("file", type=Path, help="MCAP file written by robotd (--record or [recording])")
+    p.add_argument("-o", "--output", type=Path, required=True, help="PNG to write (required)")
+    p.add_argument("--robot-id", dest="robot_id_filter", type=_robot_id, default=None, metavar="ID",
+                   help="only this robot (default: every robot in the file)")
+    p.add_argument("--dpi", type=int, default=100, help="image resolution (default 100)")
     p.set_defaults(func=cmd_plot)
+    for register in _EXTRA_COMMANDS:
+        register(sub, conn)
     return parser
+
+
+#: functions (subparsers, connection-options parent) adding further sub-commands (foxglove, jog)
+_EXTRA_COMMANDS: list[Callable[[Any, argparse.ArgumentParser], None]] = []
 
 
 def main(argv: Sequence[str] | None = None, out: TextIO | None = None) -> int:
     args = build_parser().parse_args(argv)
     out = sys.stdout if out is None else out
-    if hasattr(args, "connect") and not args.connect:
+    if not args.connect:
         args.connect = os.environ.get("ROBOTCTL_CONNECT", DEFAULT_LISTEN).split(",")
     try:
         return int(args.func(args, out))

@@ -10,11 +10,14 @@ import argparse
 import importlib
 import sys
 
+from robotd import __version__
+
 SUBCOMMANDS = ("optimizer", "timing", "nav", "perception_accuracy")
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="robotd-bench", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"robotd-bench {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     for name in SUBCOMMANDS:
         importlib.import_module(f"robotd.bench.{name}").register(sub)

@@ -3,11 +3,15 @@
     robotd --config /etc/robotd/config.toml                # the service (systemd runs this)
     robotd --config config.toml --until-goal               # drive to the goal, print a summary, exit
     robotd --config config.toml --record run.mcap          # every telemetry message to MCAP
+    robotd --check-config /etc/robotd/config.toml          # validate only (systemd ExecStartPre=)
+    robotd --version
 
 Exit status: 0 clean stop (or goal reached with --until-goal); 2 bad configuration or usage (one
 line on stderr naming the key, the value and what was expected); 1 the daemon could not start
 (zenoh, motors, simulator); with --until-goal 3 unreachable, 4 collision (sim), 5 timeout,
-6 interrupted by a signal. Logs go to stderr, one line per event (journald adds the time).
+6 interrupted by a signal. Logs go to stderr, one line per event (journald adds the time; under
+systemd each line carries its syslog priority, see journal_log). Without --config, ./config.toml is
+read if it exists, else the default configuration shipped in the package (robotd/data/config.toml).
 """
 
 from __future__ import annotations
@@ -20,8 +24,11 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from robotd import __version__
+
 from .config import ConfigError, DaemonConfig, load_config
 from .daemon import Daemon, StartupError
+from .journal_log import setup_logging
 from .summary import RunSummary
 
 log = logging.getLogger("robotd")
@@ -33,10 +40,15 @@ def build_parser() -> argparse.ArgumentParser:
         description="Collision control for a two-wheel differential-drive robot (DWA + minimum pseudo distance + "
         "improved MPA) at 10 Hz, with zenoh telemetry and commands.",
     )
-    p.add_argument("--config", default="config.toml", metavar="PATH",
-                   help="the TOML configuration (default: ./config.toml, the embedded default that simulates the robot)")
+    p.add_argument("--version", action="version", version=f"robotd {__version__}")
+    p.add_argument("--config", default=None, metavar="PATH",
+                   help="the TOML configuration (default: ./config.toml if it exists, else the packaged default "
+                   f"{DEFAULT_CONFIG}, which simulates the robot)")
+    p.add_argument("--check-config", metavar="PATH",
+                   help="validate PATH (and the files it names) and exit: 0 valid, 2 invalid (one line naming "
+                   "the key); starts nothing (default: off)")
     p.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"],
-                   help="log verbosity on stderr (default INFO)")
+                   help="log verbosity on stderr (default INFO; priority prefixes <3>..<7> when stderr is the journal)")
     p.add_argument("--record", metavar="FILE", help="record every telemetry message of the run to this MCAP file")
     p.add_argument("--until-goal", action="store_true",
                    help="exit when the goal is reached (0) or cannot be (3 unreachable, 4 collision, 5 timeout); "
@@ -47,9 +59,16 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _setup_logging(level: str) -> None:
-    logging.basicConfig(stream=sys.stderr, level=getattr(logging, level),
-                        format="%(levelname)s %(name)s: %(message)s", force=True)
+#: the default configuration shipped in the package (the repository's config.toml)
+DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / "data" / "config.toml"
+
+
+def resolve_config_path(arg: str | None, cwd: Path | None = None) -> Path:
+    """The configuration to read: ``--config``, else ./config.toml if present, else `DEFAULT_CONFIG`."""
+    if arg is not None:
+        return Path(arg)
+    local = (Path.cwd() if cwd is None else cwd) / "config.toml"
+    return local if local.is_file() else DEFAULT_CONFIG
 
 
 def check_config(path: str | Path) -> DaemonConfig:
@@ -73,12 +92,22 @@ async def _serve(daemon: Daemon) -> RunSummary:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    _setup_logging(args.log_level)
+    setup_logging(args.log_level)
+    if args.check_config is not None:
+        try:
+            check_config(args.check_config)
+        except ConfigError as exc:
+            print(f"robotd: {exc}", file=sys.stderr)
+            return 2
+        print(f"robotd: {args.check_config}: configuration valid", flush=True)
+        return 0
     if args.timeout is not None and not args.timeout > 0:
         print("robotd: --timeout must be > 0 seconds", file=sys.stderr)
         return 2
     try:
-        cfg = check_config(args.config)
+        config_path = resolve_config_path(args.config)
+        log.info("configuration %s", config_path)
+        cfg = check_config(config_path)
     except ConfigError as exc:
         print(f"robotd: {exc}", file=sys.stderr)
         return 2

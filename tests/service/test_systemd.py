@@ -1,4 +1,4 @@
-"""systemd units: `systemd-analyze verify` clean, security exposure <= 2.5, networkd and sysusers files.
+"""systemd units: `systemd-analyze verify` clean, security exposure <= 1.7, networkd, sysusers and udev files.
 
 `systemd-analyze verify` checks that ExecStart= exists, so the units are verified inside a
 temporary root (--root) holding the distribution's unit files, the units themselves, and
@@ -19,7 +19,9 @@ import pytest
 SYSTEMD_DIR = Path(__file__).resolve().parents[2] / "systemd"
 UNITS = ("robotd.service", "firmware-sim.service")
 SYSTEM_UNITS = Path("/usr/lib/systemd/system")
-EXPOSURE_TARGET = 2.5
+EXPOSURE_TARGET = 1.7
+UDEV_DIR = SYSTEMD_DIR.parent / "udev"
+CAN_DEVICE = "sys-subsystem-net-devices-can0.device"
 
 analyze = shutil.which("systemd-analyze")
 needs_analyze = pytest.mark.skipif(
@@ -118,7 +120,11 @@ def test_exposure_measure_can_fail(tmp_path: Path) -> None:
 def test_robotd_service_has_what_the_daemon_needs() -> None:
     service = dict(_unit("robotd.service")["Service"])
     assert service["Type"] == "notify"
-    assert service["ExecStart"] == "/opt/robotd/bin/robotd --config /etc/robotd/config.toml"
+    assert service["ExecStart"] == "/opt/robotd/bin/robotd --config /etc/robotd/config.toml $ROBOTD_ARGS"
+    assert service["ExecStartPre"] == "/opt/robotd/bin/robotd --check-config /etc/robotd/config.toml"
+    assert service["EnvironmentFile"] == "-/etc/robotd/robotd.env"
+    assert service["StateDirectory"] == "robotd"  # $STATE_DIRECTORY: e-stop latch, recordings
+    assert "2" in service["RestartPreventExitStatus"].split()
     assert service["WatchdogSec"] and service["Restart"] == "on-failure"
     assert service["User"] == "robotd"
     assert set(service["SupplementaryGroups"].split()) == {"dialout", "video"}
@@ -164,3 +170,79 @@ def test_sysusers_creates_the_robotd_user(tmp_path: Path) -> None:
     assert re.search(r"^robotd:x:\d+:\d+:", (etc / "passwd").read_text(), re.M)
     groups = {line.split(":")[0]: line.split(":")[3] for line in (etc / "group").read_text().splitlines()}
     assert "robotd" in groups["dialout"].split(",") and "robotd" in groups["video"].split(",")
+
+
+def test_robotd_service_is_bound_to_the_can_device() -> None:
+    unit = _unit("robotd.service")["Unit"]
+    assert ("BindsTo", CAN_DEVICE) in unit
+    after = " ".join(v for k, v in unit if k == "After").split()
+    assert CAN_DEVICE in after and "network-online.target" in after
+    can0 = (SYSTEMD_DIR / "80-can0.network").read_text()
+    assert "RequiredForOnline=carrier" in can0
+
+
+def bench_rig_unit() -> str:
+    """robotd.service as docs/deploy.md installs it on a bench rig: without the two can0.device lines."""
+    text = (SYSTEMD_DIR / "robotd.service").read_text()
+    return "".join(line for line in text.splitlines(keepends=True) if "can0.device" not in line)
+
+
+@needs_analyze
+def test_bench_rig_variant_verifies(fake_root: Path) -> None:
+    text = bench_rig_unit()
+    assert CAN_DEVICE not in text and "ExecStartPre=" in text
+    (fake_root / "etc/systemd/system/robotd.service").write_text(text)
+    result = _verify(fake_root, "robotd.service")
+    assert result.returncode == 0 and result.stdout + result.stderr == "", result.stdout + result.stderr
+
+
+def _udev_rules() -> list[str]:
+    lines = []
+    for line in (UDEV_DIR / "70-robotd.rules").read_text().splitlines():
+        if line.strip() and not line.lstrip().startswith("#"):
+            lines.append(line)
+    return lines
+
+
+_UDEV_TERM = re.compile(r'^\s*([A-Z]+(?:\{[A-Za-z_]+\})?)\s*(==|!=|\+=|=|:=)\s*"([^"]*)"\s*$')
+
+
+def test_udev_rules_are_well_formed() -> None:
+    """Each rule: comma-separated KEY op "value" terms, matches before assignments, names under /dev/robotd/."""
+    symlinks = []
+    for line in _udev_rules():
+        terms = [_UDEV_TERM.match(t if t.endswith('"') else t + '"') for t in line.split('", ')]
+        assert all(terms), line
+        ops = [m.group(2) for m in terms if m]
+        keys = [m.group(1) for m in terms if m]
+        first_assignment = next(i for i, op in enumerate(ops) if op not in ("==", "!="))
+        assert all(op in ("==", "!=") for op in ops[:first_assignment]), line
+        assert all(op not in ("==", "!=") for op in ops[first_assignment:]), line
+        assert keys[0] == "SUBSYSTEM", line
+        symlinks += [m.group(3) for m in terms if m and m.group(1) == "SYMLINK"]
+    assert symlinks and all(s.startswith("robotd/") for s in symlinks)
+    # the four sensors of the default robot description, and the camera
+    assert {"robotd/us_front_left", "robotd/us_front_right", "robotd/us_left", "robotd/us_right", "robotd/camera"} \
+        <= set(symlinks)
+
+
+def test_udev_rules_for_ch340_match_the_usb_port() -> None:
+    """A CH340 has no serial number: its rules must match the port (KERNELS==), never ATTRS{serial}."""
+    ch340 = [line for line in _udev_rules() if '"1a86"' in line]
+    assert len(ch340) == 4
+    assert all('KERNELS=="' in line and "ATTRS{serial}" not in line for line in ch340)
+    assert len({re.search(r'KERNELS=="([^"]+)"', line).group(1) for line in ch340}) == 4  # type: ignore[union-attr]
+
+
+def test_can_link_file_names_can0() -> None:
+    cp = configparser.ConfigParser(strict=True, interpolation=None)
+    cp.optionxform = str  # type: ignore[assignment,method-assign]
+    cp.read_string((UDEV_DIR / "80-robotd-can.link").read_text())
+    assert cp["Link"]["Name"] == "can0"
+    assert cp["Match"]["Driver"]
+
+
+def test_example_robot_config_uses_the_udev_names() -> None:
+    text = (SYSTEMD_DIR.parent / "examples" / "robot.toml").read_text()
+    for name in ("us_front_left", "us_front_right", "us_left", "us_right", "camera"):
+        assert f'"/dev/robotd/{name}"' in text, name
