@@ -20,6 +20,7 @@ key / section      model
 ``control``        loop rate, deadline, motor arming policy
 ``telemetry``      publication rates
 ``sim``            run the firmware twin in-process instead of hardware
+``recording``      rotating MCAP recordings (``export_config``); ``foxglove``, ``ros2``: live exports
 =================  ==========================================================================
 
 `load_config(path)` returns a resolved `DaemonConfig` or raises `ConfigError` with one line that
@@ -49,6 +50,7 @@ from robotd.perception.pipeline import PerceptionParams
 from robotd.planning.params import ControllerParams
 
 from .commands import GoalPolicy, Workspace
+from .export_config import FoxgloveConfig, RecordingConfig, Ros2Config
 from .messages import ROBOT_ID_PATTERN
 from .zenoh_config import ZenohConfig
 
@@ -228,6 +230,9 @@ class DaemonConfig(_Section):
     control: ControlConfig = ControlConfig()
     telemetry: TelemetryConfig = TelemetryConfig()
     sim: SimConfig = SimConfig()
+    recording: RecordingConfig = RecordingConfig()  # export_config: [recording], [foxglove], [ros2]
+    foxglove: FoxgloveConfig = FoxgloveConfig()
+    ros2: Ros2Config = Ros2Config()
 
     @model_validator(mode="after")
     def _resolve(self) -> "DaemonConfig":

@@ -297,7 +297,7 @@ class Daemon:
         return drivers.motors, drivers.ultrasonic, drivers.camera
 
     async def _open_zenoh(self) -> None:
-        from .recorder import Recorder
+        from .recorder import open_recorder
         from .zenoh_link import CommandServer, TelemetryPublisher, ZenohLinkError, loop_handler, open_session
 
         cfg = self.config
@@ -306,11 +306,11 @@ class Daemon:
         except ZenohLinkError as exc:
             raise StartupError(f"zenoh: {exc}") from exc
         sinks = []
-        if self.record_path is not None:
-            try:
-                self.recorder = Recorder(self.record_path, cfg.robot_id)
-            except OSError as exc:
-                raise StartupError(f"--record {self.record_path}: {exc}") from exc
+        try:  # --record FILE, else [recording] (recorder.open_recorder)
+            self.recorder = open_recorder(self.record_path, cfg)
+        except OSError as exc:
+            raise StartupError(f"recording {self.record_path or cfg.recording.dir}: {exc}") from exc
+        if self.recorder is not None:
             sinks.append(self.recorder.record)
         self.publisher = await asyncio.to_thread(lambda: TelemetryPublisher(self.session, cfg.robot_id, sinks=sinks))
         assert self._loop is not None
