@@ -88,7 +88,7 @@ class Recorder:
         self.robot_id = robot_id
         self.flush_interval = float(flush_interval)
         self.fsync = fsync
-        self._file: IO[bytes] = open(self.path, "wb")
+        self._file: IO[bytes] = open(self.path, "wb")  # noqa: SIM115 (closed by close())
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=_COMPRESSION[Compression(compression)])
         self._writer.start(profile=PROFILE, library=LIBRARY)
         self.started_monotonic = time.monotonic()
@@ -222,7 +222,7 @@ class Recorder:
             finally:
                 self._file.close()
 
-    def __enter__(self) -> "Recorder":
+    def __enter__(self) -> Recorder:
         return self
 
     def __exit__(self, *exc: object) -> None:
