@@ -230,6 +230,35 @@ def _simple(name: str) -> Callable[[argparse.Namespace, TextIO], int]:
     return run
 
 
+# --------------------------------------------------------------------------- foxglove
+def cmd_foxglove(args: argparse.Namespace, out: TextIO) -> int:
+    """Serve the robot's live telemetry to Foxglove: zenoh subscription -> Foxglove WebSocket server."""
+    from robotd.telemetry.foxglove_live import FoxgloveBridge, start_server, zenoh_subscriber
+
+    def body(session: Any) -> int:
+        bridge = FoxgloveBridge(args.robot_id)
+        try:
+            server = start_server(bridge, args.host, args.port)
+        except Exception as exc:  # foxglove-sdk raises its own error when the port is taken
+            raise _Failure(EXIT_USAGE, f"cannot listen on {args.host}:{args.port}: {exc}") from exc
+        sub = zenoh_subscriber(session, bridge)
+        print(f"serving robot/{args.robot_id} to Foxglove on ws://{args.host}:{server.port}"
+              " (open connection: Foxglove WebSocket); Ctrl-C stops", file=out, flush=True)
+        deadline = None if args.duration is None else time.monotonic() + args.duration
+        try:
+            while deadline is None or time.monotonic() < deadline:
+                time.sleep(0.1 if deadline is None else min(0.1, max(0.0, deadline - time.monotonic())))
+        except KeyboardInterrupt:
+            pass
+        finally:
+            sub.undeclare()
+            server.stop()
+        print(f"foxglove: {bridge.counters['logged']} messages forwarded", file=out)
+        return EXIT_OK
+
+    return _with_session(args, body)
+
+
 # --------------------------------------------------------------------------- plot
 def obstacle_outline(o: dict[str, Any], points: int = 120) -> np.ndarray:
     """(points, 2) outline of a superquadric obstacle message (eq 11) [m]."""
@@ -414,13 +443,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="only this robot (default: every robot in the file)")
     p.add_argument("--dpi", type=int, default=100, help="image resolution (default 100)")
     p.set_defaults(func=cmd_plot)
-    for register in _EXTRA_COMMANDS:
-        register(sub, conn)
+    p = sub.add_parser("foxglove", parents=[conn],
+                       help="serve the live telemetry to Foxglove (zenoh -> WebSocket ws://HOST:PORT)")
+    p.add_argument("--host", default=os.environ.get("ROBOTCTL_FOXGLOVE_HOST", "127.0.0.1"),
+                   help="address to listen on (default $ROBOTCTL_FOXGLOVE_HOST, else 127.0.0.1: this machine only)")
+    p.add_argument("--port", type=int, default=int(os.environ.get("ROBOTCTL_FOXGLOVE_PORT", "8765")),
+                   help="TCP port (default $ROBOTCTL_FOXGLOVE_PORT, else 8765; 0: any free port)")
+    p.add_argument("--duration", type=_positive, default=None, metavar="S",
+                   help="stop after this many seconds (default: until Ctrl-C)")
+    p.set_defaults(func=cmd_foxglove)
     return parser
-
-
-#: functions (subparsers, connection-options parent) adding further sub-commands (foxglove, jog)
-_EXTRA_COMMANDS: list[Callable[[Any, argparse.ArgumentParser], None]] = []
 
 
 def main(argv: Sequence[str] | None = None, out: TextIO | None = None) -> int:

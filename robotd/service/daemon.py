@@ -112,6 +112,7 @@ class Daemon:
         self.publisher: Any = None
         self.command_server: Any = None
         self.recorder: Any = None
+        self.exporters: list[Any] = []  # [foxglove] / [ros2] telemetry exporters: .sink, .close()
         robot = config.planning.robot
         runner = ProcessRunner() if config.control.planner_worker == "process" else ThreadRunner()
         self.controller = Controller(config.planning, runner)
@@ -297,6 +298,8 @@ class Daemon:
         return drivers.motors, drivers.ultrasonic, drivers.camera
 
     async def _open_zenoh(self) -> None:
+        from robotd.telemetry.exporters import open_exporters
+
         from .recorder import open_recorder
         from .zenoh_link import CommandServer, TelemetryPublisher, ZenohLinkError, loop_handler, open_session
 
@@ -312,6 +315,11 @@ class Daemon:
             raise StartupError(f"recording {self.record_path or cfg.recording.dir}: {exc}") from exc
         if self.recorder is not None:
             sinks.append(self.recorder.record)
+        try:
+            self.exporters = await asyncio.to_thread(open_exporters, cfg)  # [foxglove], [ros2]
+        except Exception as exc:
+            raise StartupError(f"telemetry export: {exc}") from exc
+        sinks += [e.sink for e in self.exporters]
         self.publisher = await asyncio.to_thread(lambda: TelemetryPublisher(self.session, cfg.robot_id, sinks=sinks))
         assert self._loop is not None
         handler = loop_handler(self._loop, self.decide)
@@ -634,6 +642,9 @@ class Daemon:
         if self.recorder is not None:
             with contextlib.suppress(Exception):
                 self.recorder.close()
+        for exporter in self.exporters:
+            with contextlib.suppress(Exception):
+                exporter.close()
         if self.rig is not None:
             with contextlib.suppress(Exception):
                 await asyncio.to_thread(self.rig.stop)

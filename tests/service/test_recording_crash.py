@@ -50,7 +50,7 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path: Path) -> None:
     rec_dir = tmp_path / "rec"
     cfg = tmp_path / "robotd.toml"
     cfg.write_text(CONFIG.format(port=port, dir=rec_dir))
-    log = open(tmp_path / "robotd.log", "w")
+    log = open(tmp_path / "robotd.log", "w")  # noqa: SIM115 (closed in the finally below)
     proc = subprocess.Popen([sys.executable, "-m", "robotd", "--config", str(cfg)], stdout=log, stderr=log,
                             cwd=tmp_path)
     observer = None
@@ -72,9 +72,9 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path: Path) -> None:
     assert proc.returncode == -signal.SIGKILL
     assert last_seen is not None
     (path,) = rec_dir.glob("*.mcap")
-    with open(path, "rb") as f:  # no summary: what a crash leaves (the check below can fail)
-        with pytest.raises(Exception):  # noqa: B017 (mcap raises several types for a missing footer)
-            list(make_reader(f).iter_messages())
+    # no summary: what a crash leaves (so the check below can fail); mcap raises several types for it
+    with open(path, "rb") as f, pytest.raises(Exception):  # noqa: B017
+        list(make_reader(f).iter_messages())
     states = [r.message for r in iter_recording(path, topics=["state"])]
     assert states, "nothing readable in the crashed recording"
     lost_s = (last_seen["stamp_ns"] - states[-1]["stamp_ns"]) / 1e9
