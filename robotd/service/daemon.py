@@ -316,7 +316,7 @@ class Daemon:
         if self.recorder is not None:
             sinks.append(self.recorder.record)
         try:
-            self.exporters = await asyncio.to_thread(open_exporters, cfg)  # [foxglove], [ros2]
+            self.exporters = await asyncio.to_thread(open_exporters, cfg, self.recorder, lambda: self.camera)
         except Exception as exc:
             raise StartupError(f"telemetry export: {exc}") from exc
         sinks += [e.sink for e in self.exporters]

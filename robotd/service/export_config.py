@@ -42,6 +42,8 @@ class RecordingConfig(_Strict):
     fsync: bool = Field(False, description="also fsync at every flush (survives power loss; more flash wear)")
     compression: Compression = Field(Compression.ZSTD, description="chunk compression: zstd, lz4 or none")
     foxglove: bool = Field(True, description="also write Foxglove well-known schema channels (3D panel, Log)")
+    camera_interval: float = Field(1.0, ge=0.0, le=3600.0,
+                                   description="a JPEG of the camera (foxglove.CompressedImage) this often [s]; 0: none")
 
 
 class FoxgloveConfig(_Strict):
@@ -50,6 +52,8 @@ class FoxgloveConfig(_Strict):
     enabled: bool = Field(False, description="serve the live telemetry to Foxglove from the daemon")
     host: str = Field("127.0.0.1", min_length=1, description="address to listen on (127.0.0.1: this machine only)")
     port: int = Field(8765, ge=1, le=65535, description="TCP port of the WebSocket server")
+    camera_interval: float = Field(0.5, ge=0.0, le=3600.0,
+                                   description="a JPEG camera preview (foxglove.CompressedImage) this often [s]; 0: none")
 
 
 class Ros2Config(_Strict):

@@ -192,6 +192,25 @@ class Recorder:
             self.counters["recorded"] += 1
         return True
 
+    def camera(self, jpeg: bytes, stamp_ns: int) -> bool:
+        """Write one camera JPEG as ``foxglove.CompressedImage`` on ``robot/<id>/foxglove/camera``."""
+        from robotd.telemetry.foxglove_msgs import FoxgloveMessage, camera_image
+
+        fg = FoxgloveMessage("camera", camera_image(jpeg, stamp_ns), int(stamp_ns))
+        with self._lock:
+            if self._closed:
+                return self._drop("closed", "recorder is closed")
+            try:
+                channel = self._foxglove_channel("camera", fg.schema)
+                self._sequence["foxglove/camera"] += 1
+                self._writer.add_message(channel_id=channel, log_time=now_ns(), data=fg.encode(),
+                                         publish_time=fg.stamp_ns, sequence=self._sequence["foxglove/camera"])
+                self._maybe_flush()
+            except OSError as exc:
+                return self._drop("write_errors", f"writing {self.path}: {exc}")
+            self.counters["camera"] += 1
+        return True
+
     def _maybe_flush(self) -> None:
         now = time.monotonic()
         if now - self._last_flush >= self.flush_interval:
@@ -327,6 +346,11 @@ class RotatingRecorder:
             total -= sizes[f]
             log.info("deleted old recording %s", f)
         return deleted
+
+    def camera(self, jpeg: bytes, stamp_ns: int) -> bool:
+        with self._lock:
+            rec = self._current
+        return rec.camera(jpeg, stamp_ns)
 
     def close(self) -> None:
         with self._lock:
