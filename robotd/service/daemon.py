@@ -316,7 +316,8 @@ class Daemon:
         if self.recorder is not None:
             sinks.append(self.recorder.record)
         try:
-            self.exporters = await asyncio.to_thread(open_exporters, cfg, self.recorder, lambda: self.camera)
+            self.exporters = await asyncio.to_thread(open_exporters, cfg, self.recorder, lambda: self.camera,
+                                                     self.session)
         except Exception as exc:
             raise StartupError(f"telemetry export: {exc}") from exc
         sinks += [e.sink for e in self.exporters]

@@ -40,7 +40,7 @@ class RecordingConfig(_Strict):
                                   description="close the MCAP chunk at least this often [s]: a crash (SIGKILL) loses at most "
                                   "this much")
     fsync: bool = Field(False, description="also fsync at every flush (survives power loss; more flash wear)")
-    compression: Compression = Field(Compression.ZSTD, description="chunk compression: zstd, lz4 or none")
+    compression: Compression = Field(Compression.ZSTD, strict=False, description="chunk compression: zstd, lz4 or none")
     foxglove: bool = Field(True, description="also write Foxglove well-known schema channels (3D panel, Log)")
     camera_interval: float = Field(1.0, ge=0.0, le=3600.0,
                                    description="a JPEG of the camera (foxglove.CompressedImage) this often [s]; 0: none")
@@ -56,12 +56,21 @@ class FoxgloveConfig(_Strict):
                                    description="a JPEG camera preview (foxglove.CompressedImage) this often [s]; 0: none")
 
 
+class Ros2Distro(StrEnum):
+    """The ROS 2 release whose message definitions are used (they differ, e.g. Marker, Range)."""
+
+    HUMBLE = "humble"
+    JAZZY = "jazzy"
+
+
 class Ros2Config(_Strict):
     """``[ros2]``: also publish ROS 2 standard messages (CDR) under the zenoh-bridge-ros2dds key layout."""
 
-    enabled: bool = Field(False, description="publish state, path, obstacles, ranges and health as ROS 2 messages")
-    namespace: str = Field("", pattern=r"^(/?[A-Za-z][A-Za-z0-9_]*)*$",
-                           description="ROS namespace of the topics, e.g. robot1 (default: none)")
+    enabled: bool = Field(False, description="publish state, path, obstacles, ranges and health as ROS 2 messages "
+                          "(needs the ros2 extra: rosbags)")
+    namespace: str = Field("", pattern=r"^([A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*)?$",
+                           description="ROS namespace of the topics, e.g. robot1 -> /robot1/odom (default: the robot_id)")
+    distro: Ros2Distro = Field(Ros2Distro.JAZZY, strict=False, description="message definitions of this ROS 2 release: humble or jazzy")
 
 
-__all__ = ["Compression", "FoxgloveConfig", "RecordingConfig", "Ros2Config"]
+__all__ = ["Compression", "FoxgloveConfig", "RecordingConfig", "Ros2Config", "Ros2Distro"]
