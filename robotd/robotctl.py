@@ -230,6 +230,104 @@ def _simple(name: str) -> Callable[[argparse.Namespace, TextIO], int]:
     return run
 
 
+# --------------------------------------------------------------------------- jog
+JOG_PERIOD_S = 0.1  #: robotctl repeats the jog this often [s]
+JOG_HOLD_S = 0.3  #: each jog holds this long on the robot [s] (dead man: at most 0.5)
+KEYS = "w/s: faster/slower  a/d: turn left/right  space: halt  q: quit"
+
+
+def _keyboard_twist(key: str, v: float, omega: float, dv: float, dw: float) -> tuple[float, float] | None:
+    """The twist after a key press (None: quit)."""
+    if key in ("q", "\x03", "\x1b"):
+        return None
+    if key == " ":
+        return 0.0, 0.0
+    steps = {"w": (dv, 0.0), "s": (-dv, 0.0), "a": (0.0, dw), "d": (0.0, -dw)}
+    sv, sw = steps.get(key, (0.0, 0.0))
+    return round(v + sv, 6), round(omega + sw, 6)
+
+
+def cmd_jog(args: argparse.Namespace, out: TextIO) -> int:
+    """Send cmd/jog every 0.1 s: a fixed twist for --for seconds, or from the keyboard (--keyboard)."""
+    from robotd.service.zenoh_link import send_command
+
+    if args.keyboard == (args.v is not None):
+        raise _Failure(EXIT_USAGE, "give either --v V (with --for S) or --keyboard")
+    if args.v is not None and not all(math.isfinite(x) for x in (args.v, args.omega)):
+        raise _Failure(EXIT_USAGE, "--v and --omega must be finite numbers")
+
+    def send(session: Any, v: float, omega: float, hold: float = JOG_HOLD_S) -> Any:
+        return send_command(session, args.robot_id, "jog", {"v": v, "omega": omega, "hold": hold},
+                            timeout=args.timeout)
+
+    def body(session: Any) -> int:
+        last_reason = None
+        v, omega = (0.0, 0.0) if args.keyboard else (args.v, args.omega)
+        deadline = None if args.keyboard else time.monotonic() + args.for_s
+        keys = _Keys() if args.keyboard else None
+        if keys is not None:
+            print(KEYS, file=out, flush=True)
+        code = EXIT_OK
+        try:
+            while deadline is None or time.monotonic() < deadline:
+                t0 = time.monotonic()
+                if keys is not None:
+                    for key in keys.read(0.0):
+                        twist = _keyboard_twist(key, v, omega, args.step_v, args.step_omega)
+                        if twist is None:
+                            return code
+                        v, omega = twist
+                reply = send(session, v, omega)
+                if reply is None:
+                    raise _Failure(EXIT_NO_ANSWER, f"no reply from robot/{args.robot_id}/cmd/jog within {args.timeout:g} s")
+                if reply.reason != last_reason:
+                    last_reason = reply.reason
+                    print(f"jog: {reply.status} ({reply.reason})", file=out if reply.status == "accepted" else sys.stderr,
+                          flush=True)
+                if reply.status != "accepted":
+                    code = EXIT_REJECTED
+                    if keys is None:
+                        return code
+                time.sleep(max(0.0, JOG_PERIOD_S - (time.monotonic() - t0)))
+        except KeyboardInterrupt:
+            pass
+        finally:
+            if keys is not None:
+                keys.close()
+            send(session, 0.0, 0.0, 0.1)  # halt now rather than at the dead-man timeout
+        return code
+
+    return _with_session(args, body)
+
+
+class _Keys:
+    """The terminal in cbreak mode: single key presses without Enter (restored by close())."""
+
+    def __init__(self) -> None:
+        import termios
+        import tty
+
+        if not sys.stdin.isatty():
+            raise _Failure(EXIT_USAGE, "--keyboard needs a terminal on stdin")
+        self._fd = sys.stdin.fileno()
+        self._saved = termios.tcgetattr(self._fd)
+        tty.setcbreak(self._fd)
+
+    def read(self, timeout: float) -> list[str]:
+        import select
+
+        keys = []
+        while select.select([self._fd], [], [], timeout)[0]:
+            keys.append(os.read(self._fd, 1).decode(errors="replace"))
+            timeout = 0.0
+        return keys
+
+    def close(self) -> None:
+        import termios
+
+        termios.tcsetattr(self._fd, termios.TCSADRAIN, self._saved)
+
+
 # --------------------------------------------------------------------------- foxglove
 def cmd_foxglove(args: argparse.Namespace, out: TextIO) -> int:
     """Serve the robot's live telemetry to Foxglove: zenoh subscription -> Foxglove WebSocket server."""
@@ -443,6 +541,20 @@ def build_parser() -> argparse.ArgumentParser:
                    help="only this robot (default: every robot in the file)")
     p.add_argument("--dpi", type=int, default=100, help="image resolution (default 100)")
     p.set_defaults(func=cmd_plot)
+    p = sub.add_parser("jog", parents=[conn],
+                       help="drive a body twist by hand through the robot's safety filter (commissioning)",
+                       description="Repeats cmd/jog every 0.1 s; the robot brakes 0.3 s (at most 0.5 s) after the "
+                       "last one arrives. Refused while a goal is driven or an e-stop holds.")
+    p.add_argument("--v", type=float, default=None, metavar="M_S", help="forward speed [m/s] (default: --keyboard)")
+    p.add_argument("--omega", type=float, default=0.0, metavar="RAD_S",
+                   help="yaw rate [rad/s], counter-clockwise positive (default 0)")
+    p.add_argument("--for", dest="for_s", type=_positive, default=2.0, metavar="S",
+                   help="with --v: drive this long, then halt (default 2 s)")
+    p.add_argument("--keyboard", action="store_true", help=f"steer from the keyboard ({KEYS}) (default: off)")
+    p.add_argument("--step-v", type=_positive, default=0.05, metavar="M_S", help="keyboard speed step (default 0.05 m/s)")
+    p.add_argument("--step-omega", type=_positive, default=0.1, metavar="RAD_S",
+                   help="keyboard yaw-rate step (default 0.1 rad/s)")
+    p.set_defaults(func=cmd_jog)
     p = sub.add_parser("foxglove", parents=[conn],
                        help="serve the live telemetry to Foxglove (zenoh -> WebSocket ws://HOST:PORT)")
     p.add_argument("--host", default=os.environ.get("ROBOTCTL_FOXGLOVE_HOST", "127.0.0.1"),

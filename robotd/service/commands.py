@@ -16,7 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from robotd.planning.types import Goal
 
-from .messages import COMMANDS, CommandReply, GoalCommand, GoalInfo, now_ns
+from .messages import COMMANDS, CommandReply, GoalCommand, GoalInfo, JogCommand, now_ns
 
 #: Largest command payload accepted [bytes]; a goal is well under 200.
 MAX_PAYLOAD_BYTES = 4096
@@ -78,6 +78,7 @@ class OperatorCommand:
     name: str
     goal: Goal | None = None
     note: str = ""
+    jog: tuple[float, float, float] | None = None  # cmd/jog: v [m/s], omega [rad/s], hold [s] (jog.py)
 
 
 @dataclass(frozen=True)
@@ -152,6 +153,8 @@ def validate_command(name: str, payload: bytes | str | None, policy: GoalPolicy)
             )
         yaw = None if parsed.yaw is None else math.remainder(parsed.yaw, math.tau)
         return OperatorCommand(name, goal=Goal(parsed.x, parsed.y, yaw, tolerance))
+    if isinstance(parsed, JogCommand):
+        return OperatorCommand(name, jog=(parsed.v, parsed.omega, parsed.hold))
     return OperatorCommand(name, note=getattr(parsed, "reason", ""))
 
 

@@ -55,6 +55,7 @@ from . import telemetry_builder as tb
 from .commands import Decision, OperatorCommand
 from .camera_worker import CameraWorker
 from .config import DaemonConfig, load_sim_scenario
+from .jog import Jog
 from .loop_timing import CycleSchedule, LoopStats
 from .messages import CommandReply, ObstaclesMsg, PlanMsg, now_ns
 from .motor_supervisor import MotorSupervisor
@@ -116,6 +117,7 @@ class Daemon:
         robot = config.planning.robot
         runner = ProcessRunner() if config.control.planner_worker == "process" else ThreadRunner()
         self.controller = Controller(config.planning, runner)
+        self.jog = Jog()  # cmd/jog (jog.py)
         self.odometry = Odometry(config.motors.transmission.wheel_radius, robot.half_track, config.initial_pose_tuple,
                                  max_wheel_speed=robot.wheel_speed_max)
         self.pose_history = PoseHistory()
@@ -181,7 +183,10 @@ class Daemon:
             self.set_goal(command.goal, source="cmd/goal")
             g = command.goal
             return Decision.accept(f"driving to ({g.x:g}, {g.y:g})")
+        if command.name == "jog" and command.jog is not None:
+            return self.jog.decide(self, command.jog, asyncio.get_running_loop().time())
         if command.name == "stop":
+            self.jog.cancel()
             self.stop_motion(command.note or "cmd/stop")
             return Decision.accept("stopping; goal dropped")
         if command.name == "estop":
@@ -426,7 +431,7 @@ class Daemon:
         encoder_age = max(ms.left.encoder_age, ms.right.encoder_age)
         for change in self.stale.evaluate(us_ages, cam_age, encoder_age, limits):
             self._stale_event(change)
-        driving = self.goal is not None and not self.goal_reached and not self.unreachable_reason
+        driving = (self.goal is not None and not self.goal_reached and not self.unreachable_reason) or self.jog.active(now)
         want_armed = not self.motors.estopped and (driving or cfg.control.activate == "at_start")
         still = bool(np.all(np.nan_to_num(np.abs(wheel_speeds)) < _STILL) and np.all(np.abs(self.last_command) < 1e-3))
         self.motors.update(now, ms, want_armed=want_armed, wheels_still=still)
@@ -438,6 +443,7 @@ class Daemon:
         # ---- decide
         goal = None if self.motors.estopped else self.goal
         cmd = self.controller.step(Observation(now, pose, wheel_speeds, obstacles, goal))
+        cmd = self.jog.apply(now, pose, obstacles, cmd, self.controller)  # while a cmd/jog holds (jog.py)
         self._follow(cmd)
         max_delta = cfg.planning.robot.wheel_accel_max * cfg.control.period
         u = shape_command(cmd.wheel_speeds, self.last_command, limits, max_delta)

@@ -297,8 +297,17 @@ class EstopCommand(_Command):
     reason: str = Field("", max_length=200, description="free text for the log")
 
 
+class JogCommand(_Command):
+    """``cmd/jog``: drive this body twist for ``hold`` seconds (repeat it to keep going; robotd.service.jog)."""
+
+    v: float = Field(description="forward speed [m/s] (clamped to the jog limit)")
+    omega: float = Field(0.0, description="yaw rate [rad/s], counter-clockwise positive (clamped)")
+    hold: float = Field(0.3, gt=0, description="seconds the twist holds after this command; at most 0.5 (dead man)")
+
+
 COMMANDS: dict[str, type[_Command]] = {
     "goal": GoalCommand,
+    "jog": JogCommand,
     "stop": StopCommand,
     "resume": ResumeCommand,
     "estop": EstopCommand,
