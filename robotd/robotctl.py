@@ -136,41 +136,132 @@ def cmd_status(args: argparse.Namespace, out: TextIO) -> int:
     return _with_session(args, body)
 
 
+#: counter names that mean something went wrong (robotctl watch shows only these, and only when > 0)
+ABNORMAL = ("error", "fail", "lost", "drop", "bad", "overrun", "miss", "skip", "timeout", "invalid", "reject",
+            "stale", "garbage", "non_finite", "nonfinite", "jump", "fault", "estop", "withheld", "no_pose",
+            "implausible", "stuck", "frozen", "clamped")
+WATCH_WIDTH = 80
+_RED, _YELLOW, _BOLD, _RESET = "\x1b[31;1m", "\x1b[33m", "\x1b[1m", "\x1b[0m"
+_BAD_MODES = {"estop": _RED, "fault": _RED, "braking": _YELLOW, "unreachable": _YELLOW, "stopped": _YELLOW}
+_BAD_STATES = {"fault": _RED, "down": _RED, "stale": _YELLOW}
+
+
+def abnormal_counters(counters: dict[str, int]) -> dict[str, int]:
+    """The counters whose name says trouble and whose value is not 0."""
+    return {k: v for k, v in sorted(counters.items()) if v and any(word in k for word in ABNORMAL)}
+
+
+def _fit(text: str, width: int) -> str:
+    return text if len(text) <= width else text[: width - 1] + "~"
+
+
+def format_watch(
+    state: dict[str, Any] | None,
+    health: dict[str, Any] | None,
+    ultrasonic: dict[str, Any] | None,
+    events: Sequence[dict[str, Any]],
+    now_ns: int,
+    *,
+    stale_after: float = 1.0,
+    color: bool = False,
+    width: int = WATCH_WIDTH,
+) -> list[str]:
+    """The compact watch screen: every line at most ``width`` columns (colour codes not counted)."""
+    lines: list[tuple[str, str]] = []  # (text, colour)
+
+    def add(text: str, colour: str = "") -> None:
+        lines.append((_fit(text, width), colour))
+
+    if state is None:
+        add("waiting for state ...")
+    else:
+        p, v = state["pose"], state["velocity"]
+        age = max(0.0, (now_ns - state["stamp_ns"]) / 1e9)
+        stale = age > stale_after
+        reason = f" - {state['reason']}" if state.get("reason") else ""
+        add(f"{state['robot_id']}  {state['mode'].upper()}  {age:.1f} s ago{'  STALE' if stale else ''}{reason}",
+            _RED if stale else _BAD_MODES.get(state["mode"], _BOLD))
+        add(f"pose  x {p['x']:7.2f}  y {p['y']:7.2f} m  yaw {math.degrees(p['yaw']):6.1f} deg"
+            f"   v {v['v']:5.2f} m/s  w {v['omega']:5.2f} rad/s")
+        goal = state.get("goal")
+        if goal is None:
+            add("goal  none")
+        else:
+            add(f"goal  ({goal['x']:.2f}, {goal['y']:.2f}) +-{goal['tolerance']:.2f} m,"
+                f" {_num(state.get('distance_to_goal'), '.2f', ' m')} away   step {state['step_ms']:.1f} ms")
+    if ultrasonic is not None:
+        parts = []
+        worst = ""
+        for r in ultrasonic["readings"]:
+            value = "  -- " if r.get("range_m") is None else f"{r['range_m']:5.2f}"
+            flag = "" if r["state"] == "ok" else f"({r['state']})"
+            worst = _BAD_STATES.get(r["state"], "") or worst
+            parts.append(f"{r['name']} {value}{flag}")
+        add("range " + "  ".join(parts) + " m", worst)
+    if health is None:
+        add("health: no message yet")
+    else:
+        loop = health["loop"]
+        add(f"health {health['overall']}  loop {loop['cycles']} cycles, {loop['overruns']} overruns,"
+            f" last {loop['last_cycle_ms']:.1f} ms", _BAD_STATES.get(health["overall"], ""))
+        for c in health["components"]:
+            bad = abnormal_counters(c["counters"])
+            if c["state"] == "ok" and not bad and not c.get("fault"):
+                continue
+            counters = " ".join(f"{k}={v}" for k, v in bad.items())
+            fault = f" {c['fault']}" if c.get("fault") else ""
+            add(f"  {c['name']} {c['state']}{fault} {counters}", _BAD_STATES.get(c["state"], _YELLOW))
+        tele = abnormal_counters(health.get("telemetry", {}))
+        if tele:
+            add("  telemetry " + " ".join(f"{k}={v}" for k, v in tele.items()), _YELLOW)
+    for e in list(events)[-3:]:
+        clock = time.strftime("%H:%M:%S", time.localtime(e["stamp_ns"] / 1e9))
+        add(f"{clock} {e['kind']}: {e['message']}",
+            {"error": _RED, "warning": _YELLOW}.get(e.get("severity", "info"), ""))
+    return [f"{c}{t}{_RESET}" if color and c else t for t, c in lines]
+
+
 def cmd_watch(args: argparse.Namespace, out: TextIO) -> int:
-    """Live view of state and health; Ctrl-C (or --duration) ends it."""
+    """Live compact view (80 columns) of state, ranges, health and the last events; Ctrl-C (or --duration) ends it."""
     import json
 
     latest: dict[str, dict[str, Any]] = {}
+    events: list[dict[str, Any]] = []
     lock = threading.Lock()
+    prefix = f"robot/{args.robot_id}/"
 
     def on_sample(sample: Any) -> None:
-        topic = str(sample.key_expr).rsplit("/", 1)[-1]
+        topic = str(sample.key_expr).removeprefix(prefix)
         try:
             body = json.loads(sample.payload.to_bytes())
         except ValueError:
             return
+        if not isinstance(body, dict):
+            return
         with lock:
-            latest[topic] = body
+            if topic == "events":
+                events.append(body)
+                del events[:-3]
+            else:
+                latest[topic] = body
 
     tty = out.isatty()
 
     def body(session: Any) -> int:
-        subs = [session.declare_subscriber(f"robot/{args.robot_id}/{t}", on_sample) for t in ("state", "health")]
+        subs = [session.declare_subscriber(prefix + t, on_sample) for t in ("state", "health", "sensors/ultrasonic", "events")]
         deadline = None if args.duration is None else time.monotonic() + args.duration
         ever = False
         try:
             while deadline is None or time.monotonic() < deadline:
                 with lock:
-                    state, health = latest.get("state"), latest.get("health")
-                now = time.time_ns()
-                if state is None:
-                    lines = [f"waiting for robot/{args.robot_id}/state via {', '.join(args.connect)} ..."]
+                    state, health, us = latest.get("state"), latest.get("health"), latest.get("sensors/ultrasonic")
+                    recent = list(events)
+                ever = ever or state is not None
+                if state is None and health is None:
+                    lines = [_fit(f"waiting for {prefix}state via {', '.join(args.connect)} ...", WATCH_WIDTH)]
                 else:
-                    ever = True
-                    lines = format_state(state, now)
-                    if (now - state["stamp_ns"]) / 1e9 > args.stale_after:
-                        lines[0] += "  STALE"
-                    lines += format_health(health) if health is not None else ["health: no message yet"]
+                    lines = format_watch(state, health, us, recent, time.time_ns(), stale_after=args.stale_after,
+                                         color=tty and not args.no_color)
                 frame = "\n".join(lines)
                 if tty:
                     out.write("\x1b[H\x1b[2J" + frame + "\n")
@@ -512,12 +603,15 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     p = sub.add_parser("status", parents=[conn], help="print the robot's state and health once")
     p.set_defaults(func=cmd_status)
-    p = sub.add_parser("watch", parents=[conn], help="live view of state and health (Ctrl-C exits)")
+    p = sub.add_parser("watch", parents=[conn],
+                       help="live 80-column view: pose, speed, mode, ranges, abnormal counters, last events (Ctrl-C exits)")
     p.add_argument("--refresh", type=_positive, default=0.2, metavar="S", help="seconds between redraws (default 0.2)")
     p.add_argument("--duration", type=_positive, default=None, metavar="S",
                    help="stop after this many seconds (default: until Ctrl-C)")
     p.add_argument("--stale-after", type=_positive, default=1.0, metavar="S",
                    help="mark state older than this STALE (default 1.0 s)")
+    p.add_argument("--no-color", action="store_true", default=bool(os.environ.get("NO_COLOR")),
+                   help="no highlighting (default: highlight on a terminal unless $NO_COLOR is set)")
     p.set_defaults(func=cmd_watch)
     p = sub.add_parser("goal", parents=[conn], help="drive to X Y [m] in the odom frame")
     p.add_argument("x", type=float, help="goal x [m]")

@@ -1,7 +1,7 @@
 """robotd-bench nav: closed-loop navigation benchmark, scenarios x planners x seeds, in parallel.
 
     robotd-bench nav --scenario env1 --scenario u_trap --planner dwa-impa --planner classic-dwa \
-        --seeds 5 --perception ideal --out bench-out/nav --jobs 2
+        --seeds 5 --perception ideal --output bench-out/nav --jobs 2
 
 Each run drives the World's physics with the Controller (robotd.planning.controller, the project's
 only control path) until reached / collision / unreachable / timeout (see nav_episode). Writes
@@ -46,7 +46,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     p.add_argument("--seeds", type=int, default=3, help="seeds 0..N-1 per scenario and planner (default 3)")
     p.add_argument("--seed-offset", type=int, default=0, help="first seed (default 0)")
     p.add_argument("--perception", default="ideal", help=f"perception mode (known: {', '.join(sorted(PERCEPTION_MODES))})")
-    p.add_argument("--out", type=Path, default=Path("bench-out/nav"), help="output folder (default bench-out/nav)")
+    p.add_argument("-o", "--output", "--out", dest="out", type=Path, default=Path("bench-out/nav"),
+                   help="output folder (default bench-out/nav; --out: old name)")
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="parallel runs (default: the machine's cores)")
     p.add_argument("--no-trajectories", action="store_true", help="leave the trajectory rows out of runs.json")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

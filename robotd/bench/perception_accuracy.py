@@ -8,7 +8,7 @@ the true centre. Range is from the camera's floor point to the obstacle's centre
 counts as detected when a circle lies within (true radius + 0.5 m) of the true centre.
 
     python -m robotd.bench.perception_accuracy                  # 320 x 240, the default camera
-    python -m robotd.bench.perception_accuracy --width 640 --out results.json
+    python -m robotd.bench.perception_accuracy --width 640 --json results.json
 """
 
 from __future__ import annotations
@@ -176,7 +176,8 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--shape", action="append", choices=("circle", "box"), help="repeatable; default both")
     p.add_argument("--no-viewpoint", action="store_true", help="enclosing circles only (no arc fit)")
     p.add_argument("--no-subpixel", action="store_true", help="whole-pixel floor contacts")
-    p.add_argument("--out", help="write the per-case records and the summary as JSON here")
+    p.add_argument("--json", "--out", dest="out", metavar="FILE",
+                   help="write the per-case records and the summary as JSON here (default: none; --out: old name)")
 
 
 def _execute(args: argparse.Namespace) -> int:

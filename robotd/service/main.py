@@ -49,13 +49,16 @@ def build_parser() -> argparse.ArgumentParser:
                    "the key); starts nothing (default: off)")
     p.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"],
                    help="log verbosity on stderr (default INFO; priority prefixes <3>..<7> when stderr is the journal)")
-    p.add_argument("--record", metavar="FILE", help="record every telemetry message of the run to this MCAP file")
+    p.add_argument("--record", metavar="FILE",
+                   help="record every telemetry message of the run to this one MCAP file (default: the config's "
+                   "[recording] section, off in the default config)")
     p.add_argument("--until-goal", action="store_true",
                    help="exit when the goal is reached (0) or cannot be (3 unreachable, 4 collision, 5 timeout); "
-                   "print a summary of the run")
+                   "print a summary of the run (default: run until SIGTERM/SIGINT)")
     p.add_argument("--timeout", type=float, metavar="S",
                    help="with --until-goal: give up after S seconds (default with [sim]: the scenario's time limit)")
-    p.add_argument("--summary-json", metavar="FILE", help="also write the run summary as JSON to FILE")
+    p.add_argument("--json", "--summary-json", dest="json", metavar="FILE",
+                   help="also write the run summary as JSON to FILE (default: none; --summary-json is the old name)")
     return p
 
 
@@ -111,18 +114,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"robotd: {exc}", file=sys.stderr)
         return 2
-    daemon = Daemon(cfg, record=args.record, until_goal=args.until_goal, timeout=args.timeout)
+    # The planner's worker process is spawned here: with SIGINT ignored it inherits that, so a
+    # terminal's Ctrl-C (sent to the whole process group) stops robotd cleanly, not a plan mid-way.
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        daemon = Daemon(cfg, record=args.record, until_goal=args.until_goal, timeout=args.timeout)
+    finally:
+        signal.signal(signal.SIGINT, previous)
     try:
         summary = asyncio.run(_serve(daemon))
     except StartupError as exc:
         print(f"robotd: cannot start: {exc}", file=sys.stderr)
         return 1
     print(summary.to_text(), flush=True)
-    if args.summary_json:
+    if args.json:
         try:
-            Path(args.summary_json).write_text(summary.to_json() + "\n", encoding="utf-8")
+            Path(args.json).write_text(summary.to_json() + "\n", encoding="utf-8")
         except OSError as exc:
-            print(f"robotd: cannot write {args.summary_json}: {exc}", file=sys.stderr)
+            print(f"robotd: cannot write {args.json}: {exc}", file=sys.stderr)
     return summary.exit_code if args.until_goal else 0
 
 

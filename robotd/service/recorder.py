@@ -56,6 +56,7 @@ log = logging.getLogger(__name__)
 
 PROFILE = ""  # no MCAP well-known profile fits JSON + protobuf telemetry; Foxglove reads it without one
 LIBRARY = f"robotd {__version__}"
+MCAP_MAGIC = b"\x89MCAP0\r\n"
 _COMPRESSION = {Compression.ZSTD: CompressionType.ZSTD, Compression.LZ4: CompressionType.LZ4,
                 Compression.NONE: CompressionType.NONE}
 
@@ -416,6 +417,9 @@ def _raw_messages(f: IO[bytes]) -> Iterator[tuple[Any, Any]]:
         for _schema, channel, message in reader.iter_messages(log_time_order=True):
             yield channel, message
         return
+    f.seek(0)
+    if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+        raise ValueError("not an MCAP file (no MCAP magic at the start)")
     f.seek(0)
     pending = []
     try:

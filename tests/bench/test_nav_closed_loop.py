@@ -100,9 +100,9 @@ def test_benchmark_records_outputs_and_the_reference_lower_bound(tmp_path: Path)
 
 
 def test_cli_rejects_bad_scenarios_and_modes(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
-    assert bench_main(["nav", "--scenario", "nowhere", "--out", str(tmp_path), "--quiet"]) == 2
+    assert bench_main(["nav", "--scenario", "nowhere", "--output", str(tmp_path), "--quiet"]) == 2
     assert "nowhere" in capsys.readouterr().err
-    assert bench_main(["nav", "--perception", "telepathy", "--out", str(tmp_path), "--quiet"]) == 2
+    assert bench_main(["nav", "--perception", "telepathy", "--output", str(tmp_path), "--quiet"]) == 2
     assert "telepathy" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         bench_main(["nav", "--planner", "a-star"])

@@ -28,7 +28,7 @@ def test_obstacle_beyond_range_is_not_detected():
 def test_cli_writes_json(tmp_path, capsys):
     out = tmp_path / "acc.json"
     assert main(["--seeds", "1", "--shape", "circle", "--ranges", "3", "--sizes", "0.3", "--bearings", "0,0.3",
-                 "--out", str(out)]) == 0
+                 "--json", str(out)]) == 0
     data = json.loads(out.read_text())
     assert len(data["cases"]) == 2 and data["summary"][0]["range_m"] == 3.0
     assert "| circle |" in capsys.readouterr().out

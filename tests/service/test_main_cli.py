@@ -3,13 +3,19 @@
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
+
+import pytest
 
 import robotd
 from robotd.service import main as robotd_main
 from robotd.service.journal_log import setup_logging, stream_is_journal, syslog_priority
+
+from .conftest import free_port, wait_until
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -92,3 +98,43 @@ def test_no_prefix_when_stderr_is_not_the_journal(tmp_path: Path) -> None:
         assert not stream_is_journal(f, {"JOURNAL_STREAM": "1:2"})
         assert not stream_is_journal(f, {"JOURNAL_STREAM": "garbage"})
         assert setup_logging("INFO", stream=f, environ={}) is False
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        out += [int(c) for c in (task / "children").read_text().split()]
+    return out
+
+
+def _ignores_sigint(pid: int) -> bool:
+    status = Path(f"/proc/{pid}/status").read_text()
+    mask = int(next(line.split()[1] for line in status.splitlines() if line.startswith("SigIgn:")), 16)
+    return bool(mask & (1 << (signal.SIGINT - 1)))
+
+
+@pytest.mark.slow
+def test_ctrl_c_on_the_process_group_stops_robotd_without_a_traceback(tmp_path: Path) -> None:
+    """A terminal's Ctrl-C signals the whole group: the planner worker ignores it, robotd stops cleanly."""
+    cfg = tmp_path / "robotd.toml"
+    cfg.write_text((REPO / "config.toml").read_text().replace("tcp/127.0.0.1:7447", f"tcp/127.0.0.1:{free_port()}"))
+    log = tmp_path / "robotd.log"
+    with open(log, "w") as f:
+        proc = subprocess.Popen([sys.executable, "-m", "robotd", "--config", str(cfg)], stdout=f, stderr=f,
+                                start_new_session=True)
+    try:
+        assert wait_until(lambda: "READY" in log.read_text() or proc.poll() is not None, timeout=90), log.read_text()
+        workers = [c for c in _children(proc.pid) if "spawn_main" in Path(f"/proc/{c}/cmdline").read_text()]
+        assert workers, "no planner worker process"
+        assert all(_ignores_sigint(w) for w in workers)
+        assert not _ignores_sigint(proc.pid)
+        time.sleep(2.0)  # let it drive and plan a while
+        os.killpg(proc.pid, signal.SIGINT)
+        assert proc.wait(timeout=30) == 0
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    text = log.read_text()
+    assert "Traceback" not in text and "KeyboardInterrupt" not in text, text[-3000:]
+    assert "control cycles:" in text  # the run summary: a clean stop

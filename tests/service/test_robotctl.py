@@ -132,7 +132,59 @@ def test_watch_shows_live_state_until_its_duration(robot: _Robot, port: int) -> 
         stop.set()
         t.join()
     assert code == robotctl.EXIT_OK
-    assert "x 7.50 m" in out and "health: no message yet" in out
+    assert "x    7.50" in out and "health: no message yet" in out
+    assert max(len(line) for line in out.splitlines()) <= robotctl.WATCH_WIDTH
+
+
+def test_watch_screen_is_compact_and_shows_only_what_is_abnormal() -> None:
+    now = 1_700_000_000_500_000_000
+    state = samples.state("r1", x=12.345).model_dump(mode="json")
+    state["reason"] = "a very long reason " * 10
+    health = samples.health("r1").model_dump(mode="json")
+    health["components"][0]["counters"] = {"updates": 500, "heartbeat_lost": 2, "bad_checksum": 0}
+    ultra = samples.ultrasonic("r1").model_dump(mode="json")
+    events = [samples.event("r1").model_dump(mode="json")] * 5
+    lines = robotctl.format_watch(state, health, ultra, events, now)
+    text = "\n".join(lines)
+    assert all(len(line) <= 80 for line in lines), [len(line) for line in lines]
+    first = health["components"][0]["name"]
+    (line,) = [x for x in lines if x.startswith(f"  {first} ")]
+    assert "heartbeat_lost=2" in line and "updates=" not in text and "bad_checksum=0" not in line
+    assert text.count(samples.event("r1").kind + ":") == 3  # the last three events
+    assert "range " in text and "x   12.35" in text
+    assert "STALE" not in text
+    stale = robotctl.format_watch(state, health, ultra, [], now + 5 * 10**9, stale_after=1.0)
+    assert "STALE" in stale[0]
+    coloured = robotctl.format_watch(state, health, ultra, [], now + 5 * 10**9, color=True)
+    assert coloured[0].startswith("\x1b[31;1m") and coloured[0].endswith("\x1b[0m")
+    assert robotctl.abnormal_counters({"updates": 3, "overruns": 1, "frames_dropped": 0}) == {"overruns": 1}
+
+
+def test_connection_options_before_or_after_the_command(robot: _Robot, port: int) -> None:
+    robot.pub.publish("state", samples.state("r1", x=3.25, stamp_ns=time.time_ns()))
+    endpoint = f"tcp/127.0.0.1:{port}"
+    before = _ctl("--connect", endpoint, "--robot-id", "r1", "status")
+    after = _ctl("status", "--connect", endpoint, "--robot-id", "r1")
+    mixed = _ctl("--robot-id", "nobody", "--timeout", "0.3", "status", "--connect", endpoint, "--robot-id", "r1")
+    assert before[0] == after[0] == mixed[0] == robotctl.EXIT_OK
+    assert "x 3.25 m" in before[1] and "x 3.25 m" in mixed[1]
+
+
+def test_every_option_says_its_default() -> None:
+    import argparse
+
+    parser = robotctl.build_parser()
+    subs = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    missing = []
+    for name, sub in [("robotctl", parser), *subs.choices.items()]:
+        for action in sub._actions:
+            if not action.option_strings or action.help in (None, argparse.SUPPRESS):
+                continue
+            if isinstance(action, (argparse._HelpAction, argparse._VersionAction)):
+                continue
+            if "default" not in action.help and "required" not in action.help:
+                missing.append(f"{name} {action.option_strings[-1]}")
+    assert not missing, missing
 
 
 def test_no_daemon_is_a_clear_error(capsys: pytest.CaptureFixture[str]) -> None:

@@ -171,7 +171,7 @@ def bench(vcan_channel: str, tmp_path_factory: pytest.TempPathFactory, hil_out: 
         # robotd starts while firmware-sim is still importing: it waits for the heartbeats
         # (motors.startup_timeout) and reopens the sensor links until they exist, as on a robot
         # whose controllers boot late (and it saves a process start's worth of time in the VM).
-        robotd = Robotd(config=config, args=["--summary-json", str(summary_path)])
+        robotd = Robotd(config=config, args=["--json", str(summary_path)])
         bench = Bench(vcan_channel, tmp, hil_out, prefix, config, Timing.of(config, rates), rates, watch, tap, robotd,
                       sims=[sim])
         sim.wait_ready()
