@@ -16,7 +16,7 @@ import zenoh
 from robotd import robotctl
 from robotd.service.commands import Decision, GoalPolicy, OperatorCommand, Workspace
 from robotd.service.recorder import Recorder
-from robotd.service.zenoh_config import ZenohAuth, ZenohAcl, ZenohConfig
+from robotd.service.zenoh_config import ZenohAcl, ZenohAuth, ZenohConfig
 from robotd.service.zenoh_link import CommandServer, TelemetryPublisher, loop_handler, open_session, send_command
 
 from . import samples
