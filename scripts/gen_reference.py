@@ -159,10 +159,14 @@ def telemetry_reference() -> str:
     return "".join(out)
 
 
+def _rel(path: Path) -> str:
+    return str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path)
+
+
 def main(argv: list[str]) -> int:
     files = {CONFIG_MD: config_reference(), TELEMETRY_MD: telemetry_reference()}
     if "--check" in argv:
-        stale = [str(p.relative_to(ROOT)) for p, text in files.items() if not p.exists() or p.read_text() != text]
+        stale = [_rel(p) for p, text in files.items() if not p.exists() or p.read_text() != text]
         if stale:
             print(f"out of date with the models: {', '.join(stale)}; run scripts/gen-reference", file=sys.stderr)
             return 1
@@ -170,7 +174,7 @@ def main(argv: list[str]) -> int:
     for path, text in files.items():
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(text)
-        print(f"wrote {path.relative_to(ROOT)}")
+        print(f"wrote {_rel(path)}")
     return 0
 
 

@@ -1,4 +1,4 @@
-"""README.md and docs/daemon.md document every key of the daemon's own configuration sections and every exit code."""
+"""docs/ document every key of the daemon's own configuration sections and every exit code."""
 
 from __future__ import annotations
 
@@ -14,8 +14,9 @@ from robotd.service import config as c
 from robotd.service.summary import EXIT_CODES
 
 ROOT = Path(__file__).resolve().parents[2]
-# the reference tables live in the README; the rest in docs/daemon.md
-DOC = (ROOT / "README.md").read_text() + (ROOT / "docs" / "daemon.md").read_text()
+# the generated reference tables, what the sections do, the daemon page
+DOCS = ("docs/reference/config.md", "docs/configuration.md", "docs/daemon.md")
+DOC = "".join((ROOT / name).read_text() for name in DOCS)
 
 SECTIONS: list[tuple[str, type[BaseModel]]] = [
     ("initial_pose", c.PoseConfig),
@@ -28,6 +29,9 @@ SECTIONS: list[tuple[str, type[BaseModel]]] = [
     ("control", c.ControlConfig),
     ("telemetry", c.TelemetryConfig),
     ("sim", c.SimConfig),
+    ("recording", c.RecordingConfig),
+    ("foxglove", c.FoxgloveConfig),
+    ("ros2", c.Ros2Config),
 ]
 
 
@@ -39,7 +43,7 @@ def _documented(key: str) -> bool:
 @pytest.mark.parametrize(("prefix", "model"), SECTIONS, ids=[s[0] for s in SECTIONS])
 def test_every_key_of_the_daemons_sections_is_documented(prefix: str, model: type[BaseModel]) -> None:
     missing = [f"{prefix}.{name}" for name in model.model_fields if not _documented(f"{prefix}.{name}")]
-    assert not missing, f"not in README.md or docs/daemon.md: {missing}"
+    assert not missing, f"not in {', '.join(DOCS)}: {missing}"
 
 
 def test_top_level_keys_and_the_additions_to_camera_and_perception_are_documented() -> None:
