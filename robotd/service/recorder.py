@@ -331,7 +331,7 @@ class RotatingRecorder:
                 sizes[f] = f.stat().st_size
             except OSError:
                 sizes[f] = 0
-        deleted = []
+        deleted: list[Path] = []
         total = sum(sizes.values())
         for f in files:
             if f == current:

@@ -138,3 +138,29 @@ def test_ctrl_c_on_the_process_group_stops_robotd_without_a_traceback(tmp_path: 
     text = log.read_text()
     assert "Traceback" not in text and "KeyboardInterrupt" not in text, text[-3000:]
     assert "control cycles:" in text  # the run summary: a clean stop
+
+
+def test_the_package_ships_the_config_units_and_udev_files() -> None:
+    """robotd/data/ links the repository's files; a wheel holds copies (scripts/deploy-check installs one)."""
+    data = Path(robotd.__file__).parent / "data"
+    expected = {"config.toml", "robot.toml", "robotd.service", "firmware-sim.service", "80-can0.network",
+                "80-vcan.netdev", "80-vcan.network", "sysusers-robotd.conf", "70-robotd.rules", "80-robotd-can.link"}
+    assert expected <= {p.name for p in data.iterdir()}
+    for name in expected:
+        target = (data / name).resolve()
+        assert target.is_file() and target.is_relative_to(REPO), name
+
+
+def test_the_daemon_and_robotctl_run_without_the_plotting_extras() -> None:
+    """matplotlib and tqdm are extras, off the robot: robotd and robotctl import and start without them."""
+    code = (
+        "import sys; sys.modules['matplotlib'] = None; sys.modules['tqdm'] = None\n"
+        "import robotd.service.main, robotd.service.daemon, robotd.robotctl, robotd.service.recorder\n"
+        "import robotd.telemetry.foxglove_live\n"
+        "assert robotd.service.main.main(['--check-config', sys.argv[1]]) == 0\n"
+        "assert robotd.robotctl.main(['--version']) == 0\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code, str(REPO / "config.toml")], capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stderr  # robotctl --version ends it with SystemExit(0)
+    assert "robotctl " in result.stdout and "halted" not in result.stderr
