@@ -62,3 +62,10 @@ def setup_logging(level: str, stream: TextIO | None = None, environ: dict[str, s
     handler.setFormatter(JournalFormatter(FORMAT) if journal else logging.Formatter(FORMAT))
     logging.basicConfig(level=getattr(logging, level), handlers=[handler], force=True)
     return journal
+
+
+def error_line(text: str, stream: TextIO | None = None) -> None:
+    """One error line on stderr, with the ``<3>`` priority prefix when stderr is the journal."""
+    out = sys.stderr if stream is None else stream
+    prefix = f"<{PRIORITY[logging.ERROR]}>" if stream_is_journal(out) else ""
+    print(prefix + text, file=out, flush=True)

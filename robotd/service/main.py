@@ -28,7 +28,7 @@ from robotd import __version__
 
 from .config import ConfigError, DaemonConfig, load_config
 from .daemon import Daemon, StartupError
-from .journal_log import setup_logging
+from .journal_log import error_line, setup_logging
 from .summary import RunSummary
 
 log = logging.getLogger("robotd")
@@ -100,19 +100,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             check_config(args.check_config)
         except ConfigError as exc:
-            print(f"robotd: {exc}", file=sys.stderr)
+            error_line(f"robotd: {exc}")
             return 2
         print(f"robotd: {args.check_config}: configuration valid", flush=True)
         return 0
     if args.timeout is not None and not args.timeout > 0:
-        print("robotd: --timeout must be > 0 seconds", file=sys.stderr)
+        error_line("robotd: --timeout must be > 0 seconds")
         return 2
     try:
         config_path = resolve_config_path(args.config)
         log.info("configuration %s", config_path)
         cfg = check_config(config_path)
     except ConfigError as exc:
-        print(f"robotd: {exc}", file=sys.stderr)
+        error_line(f"robotd: {exc}")
         return 2
     # The planner's worker process is spawned here: with SIGINT ignored it inherits that, so a
     # terminal's Ctrl-C (sent to the whole process group) stops robotd cleanly, not a plan mid-way.
@@ -124,14 +124,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         summary = asyncio.run(_serve(daemon))
     except StartupError as exc:
-        print(f"robotd: cannot start: {exc}", file=sys.stderr)
+        error_line(f"robotd: cannot start: {exc}")
         return 1
     print(summary.to_text(), flush=True)
     if args.json:
         try:
             Path(args.json).write_text(summary.to_json() + "\n", encoding="utf-8")
         except OSError as exc:
-            print(f"robotd: cannot write {args.json}: {exc}", file=sys.stderr)
+            error_line(f"robotd: cannot write {args.json}: {exc}")
     return summary.exit_code if args.until_goal else 0
 
 

@@ -164,3 +164,17 @@ def test_the_daemon_and_robotctl_run_without_the_plotting_extras() -> None:
                             timeout=120)
     assert result.returncode == 0, result.stderr  # robotctl --version ends it with SystemExit(0)
     assert "robotctl " in result.stdout and "halted" not in result.stderr
+
+
+def test_a_bad_config_under_journald_is_an_error_line(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text("bogus_key = 1\n")
+    err = tmp_path / "stderr.txt"
+    env = dict(os.environ)
+    with open(err, "w") as f:
+        st = os.fstat(f.fileno())
+        env["JOURNAL_STREAM"] = f"{st.st_dev}:{st.st_ino}"
+        code = subprocess.run([sys.executable, "-m", "robotd", "--check-config", str(bad)], stderr=f,
+                              stdout=subprocess.DEVNULL, env=env, timeout=120).returncode
+    assert code == 2
+    assert err.read_text().startswith("<3>robotd: ") and "bogus_key" in err.read_text()
