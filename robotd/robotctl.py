@@ -353,12 +353,12 @@ def cmd_jog(args: argparse.Namespace, out: TextIO) -> int:
 
     def body(session: Any) -> int:
         last_reason = None
+        moving = False
         v, omega = (0.0, 0.0) if args.keyboard else (args.v, args.omega)
         deadline = None if args.keyboard else time.monotonic() + args.for_s
         keys = _Keys() if args.keyboard else None
         if keys is not None:
             print(KEYS, file=out, flush=True)
-        code = EXIT_OK
         try:
             while deadline is None or time.monotonic() < deadline:
                 t0 = time.monotonic()
@@ -366,7 +366,7 @@ def cmd_jog(args: argparse.Namespace, out: TextIO) -> int:
                     for key in keys.read(0.0):
                         twist = _keyboard_twist(key, v, omega, args.step_v, args.step_omega)
                         if twist is None:
-                            return code
+                            return EXIT_OK
                         v, omega = twist
                 reply = send(session, v, omega)
                 if reply is None:
@@ -375,18 +375,18 @@ def cmd_jog(args: argparse.Namespace, out: TextIO) -> int:
                     last_reason = reply.reason
                     print(f"jog: {reply.status} ({reply.reason})", file=out if reply.status == "accepted" else sys.stderr,
                           flush=True)
-                if reply.status != "accepted":
-                    code = EXIT_REJECTED
-                    if keys is None:
-                        return code
+                if reply.status != "accepted":  # goal active, e-stop: nothing to repeat
+                    return EXIT_REJECTED
+                moving = True
                 time.sleep(max(0.0, JOG_PERIOD_S - (time.monotonic() - t0)))
         except KeyboardInterrupt:
             pass
         finally:
             if keys is not None:
                 keys.close()
-            send(session, 0.0, 0.0, 0.1)  # halt now rather than at the dead-man timeout
-        return code
+            if moving:
+                send(session, 0.0, 0.0, 0.1)  # halt now rather than at the dead-man timeout
+        return EXIT_OK
 
     return _with_session(args, body)
 

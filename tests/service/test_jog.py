@@ -33,6 +33,17 @@ def test_a_jog_is_clamped_and_never_holds_past_the_dead_man_timeout() -> None:
     assert not jog.accept(0.1, 0.0, 0.3, now=0.0, busy="e-stop").accepted and jog.request is None
 
 
+def test_keyboard_steps() -> None:
+    step = robotctl._keyboard_twist
+    assert step("w", 0.0, 0.0, 0.05, 0.1) == (0.05, 0.0)
+    assert step("s", 0.05, 0.0, 0.05, 0.1) == (0.0, 0.0)
+    assert step("a", 0.1, 0.0, 0.05, 0.1) == (0.1, 0.1)
+    assert step("d", 0.1, 0.1, 0.05, 0.1) == (0.1, 0.0)
+    assert step(" ", 0.2, 0.3, 0.05, 0.1) == (0.0, 0.0)
+    assert step("x", 0.2, 0.3, 0.05, 0.1) == (0.2, 0.3)
+    assert step("q", 0.2, 0.3, 0.05, 0.1) is None
+
+
 def test_the_command_is_validated_like_every_other() -> None:
     from robotd.service.commands import GoalPolicy, Workspace
 
