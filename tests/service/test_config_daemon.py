@@ -28,7 +28,7 @@ def _error(data: dict) -> str:
     ("data", "expected"),
     [
         ({"workspace": WS, "motors": {"node_id_left": 99}}, "motors.node_id_left = 99: expected less than or equal to 63"),
-        ({"workspace": WS, "motrs": {}}, "motrs: unknown key; expected one of: camera, control, goal"),
+        ({"workspace": WS, "motrs": {}}, "motrs: unknown key; expected one of: camera, control, foxglove, goal"),
         ({"workspace": WS, "planning": {"dwa": {"v_resolution": 0}}}, "planning.dwa.v_resolution = 0: expected greater than 0"),
         ({"workspace": WS, "safety": {"ultrasonic": {"max_age": 0.5, "action": "hover"}}},
          "safety.ultrasonic.action = 'hover': expected 'slow' or 'stop'"),
