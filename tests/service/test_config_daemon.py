@@ -101,8 +101,9 @@ def test_shipped_configs_validate() -> None:
     robot = load_config(ROOT / "examples" / "robot.toml")
     assert not robot.sim.enabled
     assert (robot.motors.interface, robot.motors.channel) == ("socketcan", "can0")
-    assert all(s.port and s.port.startswith("/dev/serial/by-id/") for s in robot.ultrasonic.sensors)
-    assert robot.camera.source == "/dev/video0" or robot.camera.source == 0
+    # the stable names of udev/70-robotd.rules (a CH340 has no serial number for /dev/serial/by-id)
+    assert all(s.port == f"/dev/robotd/us_{s.name}" for s in robot.ultrasonic.sensors)
+    assert robot.camera.source == "/dev/robotd/camera"
     assert isinstance(robot, DaemonConfig)
 
 
