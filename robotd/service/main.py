@@ -109,11 +109,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         config_path = resolve_config_path(args.config)
-        log.info("configuration %s", config_path)
         cfg = check_config(config_path)
     except ConfigError as exc:
         error_line(f"robotd: {exc}")
         return 2
+    log.info("configuration %s", config_path)
     # The planner's worker process is spawned here: with SIGINT ignored it inherits that, so a
     # terminal's Ctrl-C (sent to the whole process group) stops robotd cleanly, not a plan mid-way.
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
