@@ -31,7 +31,7 @@ class RecordingConfig(_Strict):
                      description="folder of the files; relative to the working directory (/var/lib/robotd under systemd)")
     prefix: str = Field("robotd", pattern=r"^[A-Za-z0-9_\-]{1,32}$",
                         description="file names are <prefix>-<robot_id>-<UTC start time>.mcap")
-    max_file_size: int = Field(64 * MIB, ge=1 * MIB, le=64 * 1024 * MIB, description="start a new file past this size [bytes]")
+    max_file_size: int = Field(64 * MIB, ge=1 * MIB, le=64 * 1024 * MIB, description="start a new file past this size [bytes] (a file may end up to one 256 KiB chunk beyond)")
     max_file_duration: float = Field(3600.0, ge=1.0, le=86400.0, description="start a new file after this long [s]")
     keep_files: int = Field(48, ge=1, le=100000, description="delete the oldest files beyond this many")
     max_total_size: int = Field(2048 * MIB, ge=1 * MIB, le=1024 * 1024 * MIB,

@@ -231,8 +231,10 @@ def test_rotation_by_size_and_pruning_by_total_size(tmp_path: Path) -> None:
     files = sorted(tmp_path.glob("*.mcap"))
     sizes = [f.stat().st_size for f in files]
     assert len(rec.files) > len(files) >= 2
-    assert sum(sizes) <= 3 * MIB + 1 * MIB  # the limit plus the file being written when pruned
-    assert all(s < 1 * MIB + 200_000 for s in sizes)  # a file ends at the first message past the limit
+    assert sum(sizes) <= 3 * MIB + 1 * MIB + 256 * 1024 + 50_000  # the limit plus the file being written
+    # a file ends at the first message past the limit, counted in written chunks: at most one open
+    # chunk (256 KiB) and one message (~41 kB) beyond it
+    assert all(s < 1 * MIB + 256 * 1024 + 50_000 for s in sizes), sizes
 
 
 def test_other_files_in_the_folder_are_never_pruned(tmp_path: Path) -> None:
