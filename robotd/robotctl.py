@@ -487,7 +487,10 @@ def cmd_plot(args: argparse.Namespace, out: TextIO) -> int:
     if not states:
         raise _Failure(EXIT_NO_ANSWER, f"{args.file}: no state messages to plot")
 
-    import matplotlib
+    try:
+        import matplotlib
+    except ImportError as exc:  # an extra, not installed on the robot
+        raise _Failure(EXIT_USAGE, "robotctl plot needs matplotlib: pip install 'robotd[plot]'") from exc
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
