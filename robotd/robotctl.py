@@ -548,6 +548,25 @@ def cmd_plot(args: argparse.Namespace, out: TextIO) -> int:
     return EXIT_OK
 
 
+def cmd_recover(args: argparse.Namespace, out: TextIO) -> int:
+    """Rewrite a recording cut short (robotd killed) as a complete, indexed MCAP file."""
+    from robotd.service.recorder import recover_recording
+
+    dst = args.output or args.file.with_name(args.file.stem + "-recovered.mcap")
+    if dst.resolve() == args.file.resolve():
+        raise _Failure(EXIT_USAGE, "the output must be another file")
+    try:
+        rec = recover_recording(args.file, dst)
+    except FileNotFoundError as exc:
+        raise _Failure(EXIT_USAGE, f"{args.file}: no such file") from exc
+    except (OSError, ValueError) as exc:
+        raise _Failure(EXIT_USAGE, str(exc)) from exc
+    state = "complete" if rec.complete else "cut short: copied up to the last whole record"
+    print(f"wrote {dst}: {rec.messages} messages on {rec.channels} channels, {rec.metadata} metadata ({state})",
+          file=out)
+    return EXIT_OK
+
+
 # --------------------------------------------------------------------------- CLI
 def _robot_id(value: str) -> str:
     if not valid_robot_id(value):
@@ -638,6 +657,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="only this robot (default: every robot in the file)")
     p.add_argument("--dpi", type=int, default=100, help="image resolution (default 100)")
     p.set_defaults(func=cmd_plot)
+    p = sub.add_parser("recover", help="rewrite a recording cut short (robotd killed) as a complete MCAP file")
+    p.add_argument("file", type=Path, help="the MCAP file left by a crashed robotd")
+    p.add_argument("-o", "--output", type=Path, default=None,
+                   help="file to write (default: FILE's name with -recovered.mcap)")
+    p.set_defaults(func=cmd_recover)
     p = sub.add_parser("jog", parents=[conn],
                        help="drive a body twist by hand through the robot's safety filter (commissioning)",
                        description="Repeats cmd/jog every 0.1 s; the robot brakes 0.3 s (at most 0.5 s) after the "

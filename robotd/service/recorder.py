@@ -431,6 +431,56 @@ def _raw_messages(f: IO[bytes]) -> Iterator[tuple[Any, Any]]:
     yield from pending
 
 
+@dataclass(frozen=True)
+class Recovery:
+    """What ``recover_recording`` copied: messages, channels, metadata records; complete: the source had its summary."""
+
+    messages: int
+    channels: int
+    metadata: int
+    complete: bool
+
+
+def recover_recording(src: str | Path, dst: str | Path) -> Recovery:
+    """Rewrite a recording cut short (daemon killed) as a complete, indexed MCAP file at ``dst``.
+
+    Every whole record of ``src`` up to the cut is copied (schemas, channels, messages in file
+    order, metadata); ``dst`` gets a summary and index, so every MCAP reader opens it.
+    """
+    from mcap.records import Channel, Message, Metadata, Schema
+    from mcap.stream_reader import StreamReader
+
+    counts = Counter[str]()
+    complete = False
+    with open(src, "rb") as f, open(dst, "wb") as out:
+        if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+            raise ValueError(f"{src}: not an MCAP file (no MCAP magic at the start)")
+        f.seek(0)
+        writer = Writer(out, compression=CompressionType.ZSTD)
+        writer.start(profile=PROFILE, library=LIBRARY)
+        schemas: dict[int, int] = {}
+        channels: dict[int, int] = {}
+        try:
+            for record in StreamReader(f, validate_crcs=True).records:
+                if isinstance(record, Schema) and record.id not in schemas:
+                    schemas[record.id] = writer.register_schema(record.name, record.encoding, record.data)
+                elif isinstance(record, Channel) and record.id not in channels:
+                    channels[record.id] = writer.register_channel(
+                        record.topic, record.message_encoding, schemas.get(record.schema_id, 0), record.metadata)
+                elif isinstance(record, Message) and record.channel_id in channels:
+                    writer.add_message(channels[record.channel_id], record.log_time, record.data, record.publish_time,
+                                       record.sequence)
+                    counts["messages"] += 1
+                elif isinstance(record, Metadata):
+                    writer.add_metadata(record.name, dict(record.metadata))
+                    counts["metadata"] += 1
+            complete = True
+        except (McapError, EOFError, ValueError, KeyError, AssertionError, struct.error):
+            pass  # the cut: everything before it is copied
+        writer.finish()
+    return Recovery(counts["messages"], len(channels), counts["metadata"], complete)
+
+
 def iter_recording(path: str | Path, topics: Iterable[str] | None = None) -> Iterator[RecordedMessage]:
     """Messages of an MCAP recording in log-time order; ``topics`` filters by topic name (e.g. state).
 

@@ -16,7 +16,7 @@ from pydantic import ValidationError
 import robotd
 from robotd.service import messages as m
 from robotd.service.export_config import MIB, Compression, RecordingConfig
-from robotd.service.recorder import Recorder, RotatingRecorder, iter_recording, open_recorder
+from robotd.service.recorder import Recorder, RotatingRecorder, iter_recording, open_recorder, recover_recording
 from robotd.telemetry.foxglove_msgs import OUTLINE_POINTS, Footprint
 
 from . import samples
@@ -277,5 +277,13 @@ def test_a_file_cut_anywhere_reads_up_to_its_last_flush(tmp_path: Path) -> None:
         got = [r.message["cycle"] for r in iter_recording(tmp_path / "cut.mcap", topics=["state"])]
         assert got == list(range(len(got)))
         seen.append(len(got))
+        fixed = recover_recording(tmp_path / "cut.mcap", tmp_path / "fixed.mcap")
+        summary, messages = _read_all(tmp_path / "fixed.mcap")  # indexed: the plain reader opens it
+        assert summary is not None
+        assert [json.loads(m.data)["cycle"] for _s, c, m in messages if c.topic == "robot/r1/state"] == got
+        assert fixed.messages == len(messages) and not fixed.complete  # no footer: cut short
     assert seen == sorted(seen) and seen[-1] == 40 and seen[0] < 40
     rec.close()
+    whole = recover_recording(path, tmp_path / "whole.mcap")
+    _summary, original = _read_all(path)
+    assert whole.complete and whole.messages == len(original)

@@ -1,7 +1,7 @@
 """A recording survives its daemon: robotd (a real process, [recording] on) killed with SIGKILL.
 
 The file it leaves has no summary and no footer; `iter_recording` (mcap's own stream reader, read to
-the last whole record) and `robotctl plot` open it, and it holds the robot's state up to at most
+the last whole record) and `robotctl plot` open it, `robotctl recover` rewrites it complete, and it holds the robot's state up to at most
 one second before the kill (the recorder closes its chunk every flush_interval = 0.5 s).
 """
 
@@ -86,3 +86,14 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path: Path) -> None:
     png = tmp_path / "crash.png"
     assert robotctl.main(["plot", str(path), "-o", str(png)]) == 0
     assert png.stat().st_size > 10_000
+    # robotctl recover: a complete, indexed copy that mcap's plain reader opens
+    fixed = tmp_path / "fixed.mcap"
+    assert robotctl.main(["recover", str(path), "-o", str(fixed)]) == 0
+    with open(fixed, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics is not None
+        recovered = [m for _s, c, m in reader.iter_messages() if c.topic == "robot/crashbot/state"]
+        assert {m.name for m in reader.iter_metadata()} >= {"robotd", "config", "robot_description"}
+    assert len(recovered) == len(states)
+    assert any(c.topic == "robot/crashbot/foxglove/tf" for c in summary.channels.values())
