@@ -47,6 +47,14 @@ CHILD = textwrap.dedent(
     z = zenoh.open(conf); z.put("robot/mdwe/state", b"{}"); z.close()
     bus = can.Bus(interface="virtual", channel="mdwe"); bus.send(can.Message(arbitration_id=1)); bus.shutdown()
     fig, ax = plt.subplots(); ax.plot([0, 1]); fig.canvas.draw(); plt.close(fig)
+    # the exports: foxglove-sdk (Rust) encoders and WebSocket server, rosbags' CDR
+    from robotd.telemetry.foxglove_msgs import FoxgloveEncoder
+    from robotd.telemetry.foxglove_live import FoxgloveBridge, start_server
+    from robotd.telemetry.ros2_msgs import Ros2Encoder
+    state = {"robot_id": "m", "stamp_ns": 1, "pose": {"x": 1.0, "y": 2.0, "yaw": 0.3}, "velocity": {"v": 0.1, "omega": 0.0}}
+    assert all(m.encode() for m in FoxgloveEncoder().encode("state", state))
+    bridge = FoxgloveBridge("m"); server = start_server(bridge, port=0); bridge.handle("state", state); server.stop()
+    assert all(m.cdr for m in Ros2Encoder("m").encode("state", state))
     print("OK")
     """
 )
