@@ -20,8 +20,20 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"robotd-bench {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     for name in SUBCOMMANDS:
-        importlib.import_module(f"robotd.bench.{name}").register(sub)
+        try:
+            module = importlib.import_module(f"robotd.bench.{name}")
+        except ImportError as exc:  # matplotlib, tqdm: the 'bench' extra, not on the robot
+            missing = exc.name or str(exc)
+            stub = sub.add_parser(name, help=f"needs the 'bench' extra ({missing} is missing)")
+            stub.set_defaults(func=lambda _a, m=missing, n=name: _needs_extra(n, m))
+            continue
+        module.register(sub)
     return parser
+
+
+def _needs_extra(command: str, missing: str) -> int:
+    print(f"robotd-bench {command} needs {missing}: pip install 'robotd[bench]'", file=sys.stderr)
+    return 2
 
 
 def main(argv: list[str] | None = None) -> int:

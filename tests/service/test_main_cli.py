@@ -178,3 +178,16 @@ def test_a_bad_config_under_journald_is_an_error_line(tmp_path: Path) -> None:
                               stdout=subprocess.DEVNULL, env=env, timeout=120).returncode
     assert code == 2
     assert err.read_text().startswith("<3>robotd: ") and "bogus_key" in err.read_text()
+
+
+def test_robotd_bench_without_its_extra_says_what_is_missing() -> None:
+    code = (
+        "import sys; sys.modules['matplotlib'] = None; sys.modules['tqdm'] = None\n"
+        "from robotd.bench.cli import main\n"
+        "assert main(['nav']) == 2\n"
+        "main(['--version'])\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split() == ["robotd-bench", robotd.__version__]
+    assert "pip install 'robotd[bench]'" in result.stderr
