@@ -68,6 +68,7 @@ from robotd.planning.types import Command, Goal, Observation
 from .camera_worker import CameraWorker
 from .commands import Decision, OperatorCommand
 from .config import DaemonConfig, load_sim_scenario
+from .jog import Jog
 from .loop_timing import CycleSchedule, LoopStats
 from .messages import now_ns
 from .modes import Mode, Outcome, Severity
@@ -147,9 +148,11 @@ class Daemon:
         self.publisher: Any = None
         self.command_server: Any = None
         self.recorder: Any = None
+        self.exporters: list[Any] = []  # [foxglove] / [ros2] telemetry exporters: .sink, .close()
         robot = config.planning.robot
         runner = ProcessRunner() if config.control.planner_worker == "process" else ThreadRunner()
         self.controller = Controller(config.planning, runner)
+        self.jog = Jog()  # cmd/jog (jog.py)
         self.odometry = Odometry(config.motors.transmission.wheel_radius, robot.half_track, config.initial_pose_tuple,
                                  max_wheel_speed=robot.wheel_speed_max)
         self.pose_history = PoseHistory()
@@ -210,11 +213,13 @@ class Daemon:
         """An operator command, validated by the command server; runs on the loop, never blocks."""
         note = f"; note: {command.malformed}" if command.malformed else ""
         if command.name == "estop":
+            self.jog.cancel()
             self.estop(command.note or "cmd/estop", malformed=command.malformed)
             if self.motors is None or not self.ready.is_set():
                 return Decision.accept(f"e-stop latched (persisted) until cmd/resume; applied when the motors are up{note}")
             return Decision.accept(f"e-stop latched until cmd/resume{note}")
         if command.name == "stop":
+            self.jog.cancel()
             self.stop_motion(command.note or "cmd/stop", malformed=command.malformed)
             return Decision.accept(f"stopping; goal dropped{note}")
         if self.motors is None or not self.ready.is_set():
@@ -230,6 +235,8 @@ class Daemon:
             self.set_goal(command.goal, source="cmd/goal")
             g = command.goal
             return Decision.accept(f"driving to ({g.x:g}, {g.y:g})")
+        if command.name == "jog" and command.jog is not None:
+            return self.jog.decide(self, command.jog, asyncio.get_running_loop().time())
         if command.name == "resume":
             if self.motors.estopped or self.motors.latched or self.safety_state.latched:
                 what = "e-stop" if self.motors.estopped or self.safety_state.latched else "motor fault latch"
@@ -389,7 +396,9 @@ class Daemon:
         return drivers.motors, drivers.ultrasonic, drivers.camera
 
     async def _open_zenoh(self) -> None:
-        from .recorder import Recorder
+        from robotd.telemetry.exporters import open_exporters
+
+        from .recorder import open_recorder
         from .zenoh_link import CommandServer, TelemetryPublisher, ZenohLinkError, loop_handler, open_session
 
         cfg = self.config
@@ -398,12 +407,18 @@ class Daemon:
         except ZenohLinkError as exc:
             raise StartupError(f"zenoh: {exc}") from exc
         sinks = []
-        if self.record_path is not None:
-            try:
-                self.recorder = Recorder(self.record_path, cfg.robot_id)
-            except OSError as exc:
-                raise StartupError(f"--record {self.record_path}: {exc}") from exc
+        try:  # --record FILE, else [recording] (recorder.open_recorder)
+            self.recorder = open_recorder(self.record_path, cfg)
+        except OSError as exc:
+            raise StartupError(f"recording {self.record_path or cfg.recording.dir}: {exc}") from exc
+        if self.recorder is not None:
             sinks.append(self.recorder.record)
+        try:
+            self.exporters = await asyncio.to_thread(open_exporters, cfg, self.recorder, lambda: self.camera,
+                                                     self.session)
+        except Exception as exc:
+            raise StartupError(f"telemetry export: {exc}") from exc
+        sinks += [e.sink for e in self.exporters]
         self.publisher = await asyncio.to_thread(lambda: TelemetryPublisher(self.session, cfg.robot_id, sinks=sinks))
         self.reporter.publisher = self.publisher
         assert self._loop is not None
@@ -559,7 +574,7 @@ class Daemon:
         encoder_age = max(ms.left.encoder_age, ms.right.encoder_age)
         for change in self.stale.evaluate(us_ages, cam_age, encoder_age, limits):
             self.reporter.stale_event(change)
-        driving = self.goal is not None and not self.goal_reached and not self.unreachable_reason
+        driving = (self.goal is not None and not self.goal_reached and not self.unreachable_reason) or self.jog.active(now)
         at_start = cfg.control.activate == "at_start" and not self.restart_hold
         want_armed = not self.motors.estopped and not self.safety_state.latched and (driving or at_start)
         still = bool(np.all(np.nan_to_num(np.abs(r.wheel_speeds)) < _STILL) and np.all(np.abs(self.last_command) < 1e-3))
@@ -574,6 +589,7 @@ class Daemon:
 
         goal = None if self.motors.estopped or self.safety_state.latched else self.goal
         cmd = self.controller.step(Observation(now, r.pose, r.wheel_speeds, r.obstacles, goal))
+        cmd = self.jog.apply(now, r.pose, r.obstacles, cmd, self.controller)  # while a cmd/jog holds (jog.py)
         self._follow(cmd, r.pose)
         max_delta = cfg.planning.robot.wheel_accel_max * cfg.control.period
         u = shape_command(cmd.wheel_speeds, self.last_command, limits, max_delta)
@@ -690,6 +706,9 @@ class Daemon:
         if self.recorder is not None:
             with contextlib.suppress(Exception):
                 self.recorder.close()
+        for exporter in self.exporters:
+            with contextlib.suppress(Exception):
+                exporter.close()
         if self.sim is not None:
             with contextlib.suppress(Exception):
                 await asyncio.to_thread(self.sim.stop)

@@ -95,7 +95,7 @@ class ZenohConfig(BaseModel):
     connect: list[str] = Field(default_factory=list, description="peer mode: other peers or routers to connect to")
     routers: list[str] = Field(default_factory=list, description="zenoh routers to join (required in client mode)")
     multicast_scouting: bool = Field(False, description="discover peers by UDP multicast on the LAN")
-    commands_enabled: bool = Field(False, description="serve cmd/goal, cmd/stop, cmd/resume, cmd/estop")
+    commands_enabled: bool = Field(False, description="serve cmd/goal, cmd/stop, cmd/resume, cmd/estop, cmd/jog")
     command_timeout: float = Field(
         1.0, gt=0, le=10, description="how long a command waits for the daemon's decision [s]"
     )

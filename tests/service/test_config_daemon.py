@@ -28,7 +28,7 @@ def _error(data: dict) -> str:
     ("data", "expected"),
     [
         ({"workspace": WS, "motors": {"node_id_left": 99}}, "motors.node_id_left = 99: expected less than or equal to 63"),
-        ({"workspace": WS, "motrs": {}}, "motrs: unknown key; expected one of: camera, control, goal"),
+        ({"workspace": WS, "motrs": {}}, "motrs: unknown key; expected one of: camera, control, foxglove, goal"),
         ({"workspace": WS, "planning": {"dwa": {"v_resolution": 0}}}, "planning.dwa.v_resolution = 0: expected greater than 0"),
         ({"workspace": WS, "safety": {"ultrasonic": {"max_age": 0.5, "action": "hover"}}},
          "safety.ultrasonic.action = 'hover': expected 'slow' or 'stop'"),
@@ -101,8 +101,9 @@ def test_shipped_configs_validate() -> None:
     robot = load_config(ROOT / "examples" / "robot.toml")
     assert not robot.sim.enabled
     assert (robot.motors.interface, robot.motors.channel) == ("socketcan", "can0")
-    assert all(s.port and s.port.startswith("/dev/serial/by-id/") for s in robot.ultrasonic.sensors)
-    assert robot.camera.source == "/dev/video0" or robot.camera.source == 0
+    # the stable names of udev/70-robotd.rules (a CH340 has no serial number for /dev/serial/by-id)
+    assert all(s.port == f"/dev/robotd/us_{s.name}" for s in robot.ultrasonic.sensors)
+    assert robot.camera.source == "/dev/robotd/camera"
     assert isinstance(robot, DaemonConfig)
 
 
