@@ -15,7 +15,7 @@ from .base import (
     create_motor_driver,
     load_backend,
 )
-from .config import MotorsConfig, WheelTransmission
+from .config import MotorsConfig
 
 __all__ = [
     "BACKENDS",
@@ -23,12 +23,11 @@ __all__ = [
     "MotorBusError",
     "MotorDriver",
     "MotorError",
-    "MotorsState",
     "MotorStateError",
     "MotorTimeoutError",
     "MotorsConfig",
+    "MotorsState",
     "WheelState",
-    "WheelTransmission",
     "create_motor_driver",
     "load_backend",
 ]

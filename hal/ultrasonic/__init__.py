@@ -1,12 +1,11 @@
 """A02YYUW-style ultrasonic range sensors on serial ports: frames, parser, asyncio driver, config."""
 
-from .config import MountPose, UltrasonicConfig, UltrasonicSensorConfig, paper_layout
+from .config import UltrasonicConfig, UltrasonicSensorConfig, paper_layout
 from .driver import UltrasonicDriver, UltrasonicPort, UltrasonicReading
 from .frame import FrameParser, checksum, encode_frame
 
 __all__ = [
     "FrameParser",
-    "MountPose",
     "UltrasonicConfig",
     "UltrasonicDriver",
     "UltrasonicPort",

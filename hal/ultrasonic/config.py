@@ -1,63 +1,35 @@
 """Configuration of the ultrasonic range sensors: one serial port and one mount pose per sensor.
 
-Frames: mount poses are in base_link (REP-103: x forward, y left, yaw counter-clockwise), metres
-and radians. The defaults are the paper's layout (section 5.1: four sensors at the front and on
-both sides of the 0.75 m x 0.4 m body) and its range (0.2-4 m).
+The mount poses, cones and ranges are the robot description's (robotd.description.ultrasonic:
+base_link, REP-103, metres and radians; defaults: the paper's layout); this module adds the
+serial side.
 """
 
 from __future__ import annotations
 
-import math
-
 from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from robotd.description import UltrasonicMount, paper_mounts
 
 
 class _Model(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
 
 
-class MountPose(_Model):
-    """Where a sensor sits on the robot and where its beam axis points, in base_link."""
+class UltrasonicSensorConfig(UltrasonicMount):
+    """One A02YYUW-style sensor on its own serial port (9600 8N1): the robot description's mount
+    and cone (robotd.description.UltrasonicMount) plus the port and its timing."""
 
-    x: float = Field(description="forward offset from the base_link origin [m]")
-    y: float = Field(description="leftward offset from the base_link origin [m]")
-    yaw: float = Field(0.0, ge=-math.pi, le=math.pi, description="beam axis, counter-clockwise from x [rad]")
-
-
-class UltrasonicSensorConfig(_Model):
-    """One A02YYUW-style sensor on its own serial port (9600 8N1)."""
-
-    name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_\-]+$", description="unique sensor name")
     port: str | None = Field(
         None, description="serial device path (e.g. /dev/serial/by-id/...); None: not connected"
     )
-    mount: MountPose
-    cone_half_angle: float = Field(
-        math.radians(15.0), gt=0, lt=math.pi / 2, description="half-angle of the beam cone [rad]"
-    )
-    min_range: float = Field(0.2, ge=0, description="readings below this are not trusted [m]")
-    max_range: float = Field(4.0, gt=0, description="readings beyond this mean nothing in range [m]")
     stale_after: float = Field(0.5, gt=0, description="seconds without a frame before the sensor is stale")
     baudrate: int = Field(9600, gt=0, description="serial bit rate [bit/s]")
 
-    @model_validator(mode="after")
-    def _check_range(self) -> "UltrasonicSensorConfig":
-        if self.min_range >= self.max_range:
-            raise ValueError(f"min_range ({self.min_range}) must be below max_range ({self.max_range})")
-        return self
-
 
 def paper_layout() -> list[UltrasonicSensorConfig]:
-    """The four sensors of the paper's robot: two at the front corners splayed by 15 degrees, one
-    on each side, on the 0.75 m x 0.4 m footprint. Ports are left unset (fill them per robot)."""
-    half_length, half_width = 0.375, 0.2
-    splay = math.radians(15.0)
-    return [
-        UltrasonicSensorConfig(name="front_left", mount=MountPose(x=half_length, y=0.1, yaw=splay)),
-        UltrasonicSensorConfig(name="front_right", mount=MountPose(x=half_length, y=-0.1, yaw=-splay)),
-        UltrasonicSensorConfig(name="left", mount=MountPose(x=0.0, y=half_width, yaw=math.pi / 2)),
-        UltrasonicSensorConfig(name="right", mount=MountPose(x=0.0, y=-half_width, yaw=-math.pi / 2)),
-    ]
+    """The paper's four sensors (robotd.description.paper_mounts) with their ports left unset."""
+    return [UltrasonicSensorConfig.model_validate(m.model_dump()) for m in paper_mounts()]
 
 
 class UltrasonicConfig(_Model):

@@ -21,8 +21,9 @@ from typing import Any, Sequence
 import numpy as np
 
 from firmware_sim.world import Scenario, World
+from robotd.description import RobotParams
 from robotd.planning.global_planner import GlobalPlanner
-from robotd.planning.params import GlobalPlannerParams, RobotParams
+from robotd.planning.params import GlobalPlannerParams
 
 CONVERGED_WITHIN = 0.01  # relative to the final best fitness
 

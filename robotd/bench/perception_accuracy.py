@@ -26,7 +26,8 @@ import cv2
 import numpy as np
 
 from firmware_sim.camera.renderer import CameraRenderer, RenderParams, SceneView
-from robotd.perception.camera_model import CameraModel, CameraModelParams
+from robotd.description import CameraModelParams
+from robotd.perception.camera_model import CameraModel
 from robotd.perception.camera_obstacles import CameraObstacleDetector, CameraPerceptionParams
 from robotd.perception.clustering import fit_circles
 

@@ -1,4 +1,6 @@
-"""Pinhole camera on the robot: intrinsics from the field of view, mount pose in base_link.
+"""The camera as perception models it: pinhole intrinsics from the field of view, the lens
+distortion it was calibrated with, and its mount pose in base_link (all from the robot
+description, robotd.description.CameraModelParams).
 
 Frames (REP-103): base_link is x forward, y left, z up, origin on the floor under the robot's
 centre; the map/world frame has z = 0 on the floor. The optical frame is z forward (the optical
@@ -6,50 +8,26 @@ axis), x right, y down. Pixel coordinates (u, v): u to the right, v down, the ce
 (col, row) at (u, v) = (col, row) (OpenCV's convention), so an image of W x H pixels spans
 u in [-0.5, W - 0.5] and v in [-0.5, H - 0.5].
 
-The renderer of the camera twin and the camera perception both use this module, so what the
-twin draws and what the perception back-projects agree by construction.
+Pixels are distorted image coordinates: projection applies the Brown-Conrady distortion
+(cv2.projectPoints), back-projection removes it (cv2.undistortPoints, iterated to convergence).
+The firmware twin renders with its own projection code (firmware_sim.camera.lens), so a wrong
+calibration here shows up as an error in the obstacles perception reports.
 """
 
 from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from robotd.description import CameraModelParams
 
 FloatArray = NDArray[np.float64]
 
-
-class CameraModelParams(BaseModel):
-    """Image size, field of view and mount pose of the camera (defaults: the paper's 120 x 90 deg
-    camera on top of the 0.4 m tall robot, scaled down to a 320 x 240 image)."""
-
-    model_config = ConfigDict(frozen=True, extra="forbid")
-
-    width: int = Field(320, ge=8, le=8192, description="image width [px]")
-    height: int = Field(240, ge=8, le=8192, description="image height [px]")
-    hfov_deg: float = Field(120.0, gt=1.0, lt=179.0, description="horizontal field of view [deg]")
-    vfov_deg: float = Field(90.0, gt=1.0, lt=179.0, description="vertical field of view [deg]")
-    x: float = Field(0.25, description="optical centre along base_link x [m]")
-    y: float = Field(0.0, description="optical centre along base_link y [m]")
-    z: float = Field(0.45, gt=0.0, description="optical centre height above the floor [m]")
-    pitch_deg: float = Field(20.0, ge=-89.0, le=89.0, description="optical axis below the horizontal, positive down [deg]")
-    yaw_deg: float = Field(0.0, ge=-180.0, le=180.0, description="optical axis yaw from base_link x, CCW [deg]")
-
-    @model_validator(mode="after")
-    def _check_sees_floor(self) -> "CameraModelParams":
-        if self.pitch_deg + 0.5 * self.vfov_deg <= 0.0:
-            raise ValueError(
-                f"pitch_deg ({self.pitch_deg}) + vfov_deg/2 ({0.5 * self.vfov_deg}) must be > 0: "
-                "the camera must see the floor"
-            )
-        if abs(self.pitch_deg) + 0.5 * self.vfov_deg >= 90.0:
-            raise ValueError(
-                f"|pitch_deg| ({abs(self.pitch_deg)}) + vfov_deg/2 ({0.5 * self.vfov_deg}) must be < 90: "
-                "every visible point must lie ahead of the camera"
-            )
-        return self
+#: cv2.undistortPoints runs 5 fixed iterations by default; iterate to convergence instead
+_UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10)
 
 
 def _rot_z(a: float) -> FloatArray:
@@ -79,7 +57,7 @@ def _as_points3(points: ArrayLike) -> FloatArray:
 
 
 class CameraModel:
-    """The pinhole model: projection of world points and back-projection of pixels onto the floor.
+    """The calibrated camera: projection of world points and back-projection of pixels onto the floor.
 
     `pose` arguments are the robot's (x [m], y [m], yaw [rad]) in the world frame; None means the
     points are in base_link.
@@ -100,6 +78,13 @@ class CameraModel:
         self.R_base_optical = _rot_z(self.yaw) @ _rot_y(self.pitch) @ _OPTICAL_TO_BASE_LEVEL
         #: optical centre in base_link [m]
         self.t_base = np.array([p.x, p.y, p.z])
+        #: (5,) k1, k2, p1, p2, k3
+        self.dist = np.array(p.distortion, dtype=np.float64)
+        self.distorted = bool(np.any(self.dist != 0.0))
+        #: normalised radius where the radial distortion stops growing (beyond it, points fold back
+        #: into the image): points farther off-axis do not project
+        self.max_radius = _fold_radius(self.dist)
+        self.horizon_row = self._horizon_row()
 
     # --- intrinsics -------------------------------------------------------------------------
     @property
@@ -107,10 +92,18 @@ class CameraModel:
         """3x3 intrinsic matrix [px]."""
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
-    @property
-    def horizon_row(self) -> float:
-        """Image row v of the horizon [px] (the camera has no roll): rows below it see the floor."""
-        return self.cy - self.fy * math.tan(self.pitch)
+    def _horizon_row(self) -> float:
+        """Lowest image row v [px] the horizon reaches inside the image (the camera has no roll):
+        every row below it sees the floor. Without distortion the horizon is the straight row
+        cy - fy tan(pitch); distortion bends it."""
+        level = self.cy - self.fy * math.tan(self.pitch)
+        if not self.distorted:
+            return level
+        bearings = np.linspace(-0.5 * math.pi + 1e-3, 0.5 * math.pi - 1e-3, 721) + self.yaw
+        far = np.stack([np.cos(bearings), np.sin(bearings), np.zeros_like(bearings)], axis=1) * 1e6
+        uv, front = self.project_optical(self.to_optical(far + self.t_base))
+        cols = front & (uv[:, 0] >= -0.5) & (uv[:, 0] <= self.width - 0.5)
+        return float(np.max(uv[cols, 1])) if cols.any() else level
 
     # --- frames -----------------------------------------------------------------------------
     def camera_pose_world(self, pose: ArrayLike) -> tuple[FloatArray, FloatArray]:
@@ -142,8 +135,17 @@ class CameraModel:
         """(N,3) optical points -> ((N,2) pixels (u, v), (N,) in front: z > near); NaN behind."""
         p = np.asarray(points_optical, dtype=np.float64).reshape(-1, 3)
         front = p[:, 2] > near
-        z = np.where(front, p[:, 2], np.nan)
-        uv = np.stack([self.fx * p[:, 0] / z + self.cx, self.fy * p[:, 1] / z + self.cy], axis=1)
+        uv = np.full((len(p), 2), np.nan)
+        if front.any():
+            q = p[front]
+            if self.distorted:
+                projected, _ = cv2.projectPoints(q.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), self.K, self.dist)
+                projected = projected.reshape(-1, 2)
+                folded = np.hypot(q[:, 0], q[:, 1]) / q[:, 2] >= self.max_radius
+                projected[folded] = np.nan
+                uv[front] = projected
+            else:
+                uv[front] = np.stack([self.fx * q[:, 0] / q[:, 2] + self.cx, self.fy * q[:, 1] / q[:, 2] + self.cy], axis=1)
         return uv, front
 
     def project(self, points: ArrayLike, pose: ArrayLike | None = None) -> tuple[FloatArray, NDArray[np.bool_]]:
@@ -171,7 +173,11 @@ class CameraModel:
     def pixel_rays(self, uv: ArrayLike) -> FloatArray:
         """(N,2) pixels -> (N,3) unit ray directions in the optical frame."""
         q = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
-        d = np.stack([(q[:, 0] - self.cx) / self.fx, (q[:, 1] - self.cy) / self.fy, np.ones(len(q))], axis=1)
+        if self.distorted and len(q):
+            xy = cv2.undistortPoints(q.reshape(-1, 1, 2), self.K, self.dist, criteria=_UNDISTORT_CRITERIA).reshape(-1, 2)
+        else:
+            xy = np.stack([(q[:, 0] - self.cx) / self.fx, (q[:, 1] - self.cy) / self.fy], axis=1)
+        d = np.column_stack([xy, np.ones(len(q))])
         return d / np.linalg.norm(d, axis=1, keepdims=True)
 
     def pixel_rays_base(self, uv: ArrayLike) -> FloatArray:
@@ -194,6 +200,16 @@ class CameraModel:
         if pose is not None:
             xy = transform_points_to_world(xy, pose)
         return xy, hits
+
+
+def _fold_radius(dist: FloatArray) -> float:
+    """Normalised radius where r (1 + k1 r^2 + k2 r^4 + k3 r^6) first stops increasing (inf: never, up to 100)."""
+    k1, k2, _, _, k3 = (float(v) for v in dist)
+    r = np.linspace(0.0, 100.0, 200_001)
+    r2 = r * r
+    slope = 1.0 + 3.0 * k1 * r2 + 5.0 * k2 * r2 * r2 + 7.0 * k3 * r2 * r2 * r2
+    falling = np.flatnonzero(slope <= 0.0)
+    return float(r[falling[0]]) if falling.size else math.inf
 
 
 def transform_points_to_world(points_base: ArrayLike, pose: ArrayLike) -> FloatArray:

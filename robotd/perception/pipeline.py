@@ -39,7 +39,7 @@ import shapely
 from numpy.typing import ArrayLike, NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
-from hal.ultrasonic.config import UltrasonicSensorConfig
+from robotd.description import UltrasonicMount
 from robotd.planning.obstacles import ObstacleSet
 
 from .clustering import cluster_labels
@@ -117,7 +117,7 @@ class PerceptionPipeline:
     def __init__(
         self,
         params: PerceptionParams | None = None,
-        sensors: Sequence[UltrasonicSensorConfig] = (),
+        sensors: Sequence[UltrasonicMount] = (),
         fit_circles: CircleFitter | None = None,
     ) -> None:
         self.params = params or PerceptionParams()

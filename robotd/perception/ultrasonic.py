@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hal.ultrasonic.config import UltrasonicSensorConfig
+from robotd.description import UltrasonicMount
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -40,7 +40,7 @@ class UltrasonicArray:
     max_range: FloatArray
 
     @staticmethod
-    def from_configs(sensors: Sequence[UltrasonicSensorConfig]) -> "UltrasonicArray":
+    def from_configs(sensors: Sequence[UltrasonicMount]) -> "UltrasonicArray":
         return UltrasonicArray(
             names=tuple(s.name for s in sensors),
             mounts=np.array([[s.mount.x, s.mount.y, s.mount.yaw] for s in sensors], dtype=float).reshape(-1, 3),

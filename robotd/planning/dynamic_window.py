@@ -22,9 +22,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from robotd.description import RobotParams
+
 from .kinematics import body_points, rollout
 from .obstacles import FloatArray, ObstacleSet, min_pseudo_distance, pseudo_distance
-from .params import DWAParams, RobotParams
+from .params import DWAParams
 
 
 @dataclass(frozen=True)

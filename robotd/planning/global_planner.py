@@ -21,11 +21,13 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
+from robotd.description import RobotParams
+
 from . import path as pathlib
 from .clearance_map import ClearanceMap, build_clearance_map
 from .mpa import minimize
 from .obstacles import FloatArray, ObstacleSet, min_pseudo_distance
-from .params import GlobalPlannerParams, RobotParams
+from .params import GlobalPlannerParams
 
 Bounds = tuple[tuple[float, float], tuple[float, float]]
 _DETOUR = 1.4

@@ -13,12 +13,21 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from robotd.description import RobotParams
+
 from . import path as pathlib
-from .dynamic_window import RolloutEvaluation, Window, dynamic_window, evaluate_rollouts, sample_window, within_wheel_limits
+from .dynamic_window import (
+    RolloutEvaluation,
+    Window,
+    dynamic_window,
+    evaluate_rollouts,
+    sample_window,
+    within_wheel_limits,
+)
 from .kinematics import wrap_angle
 from .mpa import minimize
 from .obstacles import FloatArray, ObstacleSet, near
-from .params import ClassicDWAParams, DWAParams, LocalPlannerParams, RobotParams
+from .params import ClassicDWAParams, DWAParams, LocalPlannerParams
 
 _INADMISSIBLE_COST = 1e6
 

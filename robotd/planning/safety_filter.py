@@ -33,9 +33,11 @@ import osqp
 from numpy.typing import ArrayLike
 from scipy import sparse
 
+from robotd.description import RobotParams
+
 from .kinematics import body_points, wheel_to_twist_matrix
 from .obstacles import FloatArray, ObstacleSet, pseudo_distance_and_gradient
-from .params import RobotParams, SafetyFilterParams
+from .params import SafetyFilterParams
 
 _FEASIBILITY_TOL = 1e-5
 

@@ -43,7 +43,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from hal.camera.config import CameraConfig
 from hal.motors.config import MotorsConfig
 from hal.ultrasonic.config import UltrasonicConfig
-from robotd.perception.camera_model import CameraModelParams
+from robotd.description import CameraModelParams
 from robotd.perception.camera_obstacles import CameraPerceptionParams
 from robotd.perception.pipeline import PerceptionParams
 from robotd.planning.params import ControllerParams

@@ -11,7 +11,8 @@ import pytest
 from pydantic import ValidationError
 
 from firmware_sim.ultrasonic_twin import UltrasonicTwin
-from hal.ultrasonic import FrameParser, MountPose, UltrasonicSensorConfig, paper_layout
+from hal.ultrasonic import FrameParser, UltrasonicSensorConfig, paper_layout
+from robotd.description import MountPose
 
 
 class Scene:

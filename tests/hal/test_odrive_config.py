@@ -10,9 +10,9 @@ from pydantic import ValidationError
 
 from hal.motors import base
 from hal.motors.base import BackendNotFoundError, create_motor_driver, load_backend
-from hal.motors.config import MotorsConfig, WheelTransmission
+from hal.motors.config import MotorsConfig
 from hal.motors.odrive_can import OdriveCanMotors
-from robotd.planning.params import RobotParams
+from robotd.description import RobotParams, WheelTransmission
 
 
 def test_defaults_follow_the_robot_and_the_odrive() -> None:

@@ -16,13 +16,13 @@ import pytest
 from pydantic import ValidationError
 
 from hal.ultrasonic import (
-    MountPose,
     UltrasonicConfig,
     UltrasonicDriver,
     UltrasonicPort,
     UltrasonicSensorConfig,
     encode_frame,
 )
+from robotd.description import MountPose
 
 
 class RawPty:

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from robotd.perception.camera_model import CameraModel, CameraModelParams, transform_points_to_world
+from robotd.description import CameraModelParams
+from robotd.perception.camera_model import CameraModel, transform_points_to_world
 
 
 def level_camera(**kw) -> CameraModel:

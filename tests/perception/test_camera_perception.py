@@ -10,7 +10,8 @@ import pytest
 import shapely
 
 from firmware_sim.camera.renderer import CameraRenderer, RenderParams, SceneView
-from robotd.perception.camera_model import CameraModel, CameraModelParams
+from robotd.description import CameraModelParams
+from robotd.perception.camera_model import CameraModel
 from robotd.perception.camera_obstacles import CameraObstacleDetector, CameraPerceptionParams
 from robotd.perception.clustering import fit_circles
 from robotd.perception.floor_segmentation import FloorSegmentationParams, FloorSegmenter

@@ -9,8 +9,8 @@ import shapely
 from firmware_sim.ultrasonic_twin import UltrasonicTwin
 from firmware_sim.world import World, parse_scenario
 from hal.ultrasonic import UltrasonicConfig, UltrasonicDriver, paper_layout
+from robotd.description import RobotParams
 from robotd.perception.pipeline import PerceptionPipeline
-from robotd.planning.params import RobotParams
 
 SCENARIO = {
     "name": "ultrasonic-hall",

@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from hal.ultrasonic import MountPose, UltrasonicSensorConfig, paper_layout
+from hal.ultrasonic import UltrasonicSensorConfig, paper_layout
+from robotd.description import MountPose
 from robotd.perception.ultrasonic import (
     UltrasonicArray,
     arc_circles,

@@ -3,9 +3,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from robotd.description import RobotParams
 from robotd.planning.dynamic_window import dynamic_window, evaluate_rollouts, sample_window, within_wheel_limits
 from robotd.planning.obstacles import ObstacleSet
-from robotd.planning.params import DWAParams, RobotParams
+from robotd.planning.params import DWAParams
 
 ROBOT = RobotParams()
 DWA = DWAParams()

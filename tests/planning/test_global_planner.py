@@ -1,10 +1,11 @@
 import numpy as np
 import pytest
 
+from robotd.description import RobotParams
 from robotd.planning.clearance_map import build_clearance_map
 from robotd.planning.global_planner import GlobalPlanner
 from robotd.planning.obstacles import ObstacleSet, min_pseudo_distance, pseudo_distance
-from robotd.planning.params import GlobalPlannerParams, MPAParams, RobotParams
+from robotd.planning.params import GlobalPlannerParams, MPAParams
 
 ROBOT = RobotParams()
 BOUNDS = ((0.0, 0.0), (30.0, 30.0))

@@ -5,9 +5,10 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
+from robotd.description import RobotParams
 from robotd.planning.kinematics import body_points, wheels_to_twist
 from robotd.planning.obstacles import ObstacleSet, pseudo_distance
-from robotd.planning.params import RobotParams, SafetyFilterParams
+from robotd.planning.params import SafetyFilterParams
 from robotd.planning.safety_filter import SafetyFilter, brake, sigmoid_scaling
 
 ROBOT = RobotParams()
