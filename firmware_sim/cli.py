@@ -25,15 +25,15 @@ from typing import Any
 import can
 from pydantic import ValidationError
 
+from firmware_sim.odrive import MotorsSection
 from firmware_sim.rig import FaultError, RigConfigError, SimRig, SimRigConfig, load_robotd_sections, parse_fault
 from firmware_sim.world import ScenarioError
 from firmware_sim.world.random_field import resolve_scenario
-from hal.motors.config import MotorsConfig
 
 log = logging.getLogger("firmware_sim.cli")
 
 #: the CAN bus of a standalone twin without --config: the bench rig's vcan0
-STANDALONE_MOTORS = MotorsConfig(interface="socketcan", channel="vcan0")
+STANDALONE_MOTORS = MotorsSection(interface="socketcan", channel="vcan0")
 SUMMARY_SCHEMA = "firmware-sim/summary/1"
 
 
@@ -46,8 +46,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", required=True, metavar="NAME|PATH|random:SEED:DENSITY",
                    help="a shipped scenario (env1, env2, env3, u_trap, ...), a scenario TOML file, or a random field")
     p.add_argument("--config", metavar="ROBOTD_TOML",
-                   help="a robotd config: its [motors], [ultrasonic] and [camera] sections shape the twin "
-                   "(node ids, gear ratio, wheel radius, sensor mounts, camera model); other sections are ignored")
+                   help="a robotd config: its [motors], [ultrasonic], [camera] and [planning.robot] sections shape the twin "
+                   "(node ids, gear ratio, wheel radius, sensor mounts, camera model, footprint); other keys are ignored")
     p.add_argument("--can-interface", metavar="IFACE",
                    help="python-can interface of the twin's bus (default: [motors] interface, else socketcan)")
     p.add_argument("--can-channel", metavar="CHANNEL",

@@ -3,7 +3,7 @@
 Each sensor is a pseudo-terminal (`pty.openpty`); the driver opens the slave path (or, with
 `link_dir`, a stable symlink to it, like a udev /dev/serial/by-id link) exactly as it would open
 a USB serial adapter. Every emission writes one frame per sensor: the nearest hit of several rays
-spread over the beam cone (mount poses from the same `UltrasonicSensorConfig` the driver uses),
+spread over the beam cone (mount poses and cones of the robot description's `UltrasonicMount`s),
 plus uniform noise of +-noise metres, rounded to millimetres. Nothing hit within the sensor's
 physical range gives `no_echo_mm` (a value beyond any configured max_range).
 
@@ -31,8 +31,8 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
-from hal.ultrasonic.config import UltrasonicConfig, UltrasonicSensorConfig
 from hal.ultrasonic.frame import FRAME_LENGTH, MAX_DISTANCE_MM, encode_frame
+from robotd.description import UltrasonicMount
 
 FloatArray = NDArray[np.float64]
 
@@ -94,8 +94,8 @@ class _Line:
 class UltrasonicTwin:
     """The four (or any number of) sensors of the robot as ptys streaming A02YYUW frames.
 
-    world: the simulated world (see RaycastWorld). sensors: the driver's sensor configs (ports are
-    ignored; the twin's are in `ports`). rate_hz: frames per second per sensor when `run()` drives
+    world: the simulated world (see RaycastWorld). sensors: the sensors' mounts and cones (a driver's
+    sensor configs do: their ports are ignored; the twin's are in `ports`). rate_hz: frames per second per sensor when `run()` drives
     it. noise: half-width of the uniform range noise [m]. rays_per_beam: rays over the cone.
     physical_max_range: farthest echo the sensor reports [m]. link_dir: if given, each sensor is
     also reachable as the symlink link_dir/<name>, which survives unplug/replug. open_ptys: False
@@ -105,7 +105,7 @@ class UltrasonicTwin:
     def __init__(
         self,
         world: RaycastWorld,
-        sensors: Sequence[UltrasonicSensorConfig],
+        sensors: Sequence[UltrasonicMount],
         *,
         rate_hz: float = 10.0,
         noise: float = 0.01,
@@ -149,11 +149,6 @@ class UltrasonicTwin:
     def ports(self) -> dict[str, str]:
         """Sensor name -> path the driver opens (the symlink with link_dir, else the pty slave)."""
         return {n: line.path for n, line in self._lines.items() if line is not None}
-
-    def driver_config(self, base: UltrasonicConfig | None = None) -> UltrasonicConfig:
-        """An UltrasonicConfig with these sensors pointed at the twin's ports."""
-        cfg = base if base is not None else UltrasonicConfig(sensors=self.sensors)
-        return cfg.with_ports(self.ports)
 
     def unplug(self, name: str) -> None:
         """Close the sensor's pty, as if its USB adapter was pulled: the driver's reads fail."""

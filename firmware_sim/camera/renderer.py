@@ -1,9 +1,10 @@
 """Render the world as the robot's camera sees it.
 
 The world is a textured floor (z = 0), the border walls of [x0, x1] x [y0, y1] and obstacles that
-are vertical prisms (a closed outline extruded to a height). Everything is projected with
-`robotd.perception.camera_model.CameraModel`, the model the perception back-projects with, so the
-two agree by construction.
+are vertical prisms (a closed outline extruded to a height). Everything is projected with the
+twin's own optics (`firmware_sim.camera.lens`): a pinhole canvas, resampled through the lens
+distortion into the image. Perception back-projects with its own calibrated model; when its
+calibration (distortion, mount) differs from the twin's camera, its obstacles come out wrong.
 
 How it is drawn: the floor is sampled per pixel from a tiled texture (inverse perspective mapping
 of each pixel centre); the vertical faces are back-face culled, ordered far to near by comparing,
@@ -26,7 +27,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
-from robotd.perception.camera_model import CameraModel
+from robotd.description import CameraModelParams
+
+from ..truth import CameraTruth
+from .lens import TwinCamera
 
 FloatArray = NDArray[np.float64]
 BGR = tuple[int, int, int]
@@ -197,10 +201,21 @@ def _draw_order(distance: FloatArray, behind: NDArray[np.bool_]) -> tuple[list[i
 
 
 class CameraRenderer:
-    """Draws `SceneView`s into BGR uint8 images of the camera model's size."""
+    """Draws `SceneView`s into BGR uint8 images of the camera's size.
 
-    def __init__(self, model: CameraModel, params: RenderParams | None = None, seed: int = 0) -> None:
-        self.model = model
+    camera: the simulated camera (a TwinCamera, its CameraTruth, or a description's
+    CameraModelParams taken as exact). The faces and the floor are drawn on the camera's pinhole
+    canvas (`self.model`), which is then resampled through the lens distortion.
+    """
+
+    def __init__(self, camera: TwinCamera | CameraTruth | CameraModelParams, params: RenderParams | None = None,
+                 seed: int = 0) -> None:
+        if isinstance(camera, CameraModelParams):
+            camera = CameraTruth.from_description(camera)
+        if isinstance(camera, CameraTruth):
+            camera = TwinCamera(camera)
+        self.camera = camera
+        self.model = camera.canvas
         self.params = params or RenderParams()
         self.rng = np.random.default_rng(seed)
         self.stats = RenderStats()
@@ -368,6 +383,9 @@ class CameraRenderer:
             roi = image[r0:r1, c0:c1]
             roi *= (1.0 - alpha)[:, :, None]
             roi += canvas_f
+        cam = self.camera
+        if cam.map_x is not None and cam.map_y is not None:
+            image = cv2.remap(image, cam.map_x, cam.map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         if noise and p.noise_sigma > 0:
             grain = self.rng.standard_normal(image.shape, dtype=np.float32)
             grain *= np.float32(p.noise_sigma)

@@ -25,8 +25,10 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
-from robotd.perception.camera_model import CameraModel, CameraModelParams
+from robotd.description import CameraModelParams
 
+from ..truth import CameraTruth, TruthOverride
+from .lens import TwinCamera
 from .mjpeg import MjpegServer, StreamFault
 from .renderer import CameraRenderer, RenderParams, SceneView
 
@@ -36,7 +38,8 @@ class CameraTwinParams(BaseModel):
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
-    camera: CameraModelParams = CameraModelParams()
+    camera: CameraModelParams = Field(default_factory=CameraModelParams, description="the described camera")
+    truth: TruthOverride = Field(default_factory=TruthOverride, description="how the simulated camera differs from it")
     render: RenderParams = RenderParams()
     fps: float = Field(12.0, gt=0, le=60, description="frames rendered and served per second")
     jpeg_quality: int = Field(85, ge=10, le=100)
@@ -80,13 +83,18 @@ def view_of(scene: CameraScene) -> SceneView:
 
 
 class CameraTwin:
-    """Renders `scene` with the camera model and publishes JPEGs on an MJPEG server."""
+    """Renders `scene` with the simulated camera and publishes JPEGs on an MJPEG server.
+
+    camera: the simulated camera (e.g. a World's `robot.camera`); default: params.camera changed
+    by params.truth.
+    """
 
     def __init__(self, scene: CameraScene | Callable[[], SceneView], params: CameraTwinParams | None = None,
-                 lock: threading.Lock | threading.RLock | None = None) -> None:
+                 lock: threading.Lock | threading.RLock | None = None, camera: CameraTruth | None = None) -> None:
         self.params = params or CameraTwinParams()
-        self.model = CameraModel(self.params.camera)
-        self.renderer = CameraRenderer(self.model, self.params.render, seed=self.params.seed)
+        truth = camera or CameraTruth.from_description(self.params.camera, self.params.truth)
+        self.camera = TwinCamera(truth)
+        self.renderer = CameraRenderer(self.camera, self.params.render, seed=self.params.seed)
         self.server = MjpegServer(self.params.host, self.params.port, self.params.path)
         if isinstance(scene, CameraScene):
             world = scene
@@ -147,7 +155,7 @@ class CameraTwin:
         except Exception as exc:  # a broken scene must not end the twin
             self.counters["render_errors"] += 1
             self.counters[f"render_error:{type(exc).__name__}"] += 1
-            return np.zeros((self.model.height, self.model.width, 3), np.uint8)
+            return np.zeros((self.camera.height, self.camera.width, 3), np.uint8)
         ok, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, self.params.jpeg_quality])
         if ok:
             self.server.publish(jpeg.tobytes())

@@ -4,13 +4,14 @@ hal.motors.odrive_protocol, shared with the driver."""
 
 from .axis import AxisSettings, OdriveAxis
 from .plant import AxisPlant, FirstOrderPlant
-from .twin import OdriveTwin, OdriveTwinConfig, twin_config_for
+from .twin import MotorsSection, OdriveTwin, OdriveTwinConfig, twin_config_for
 from .world_plant import WheelWorld, WorldPlant
 
 __all__ = [
     "AxisPlant",
     "AxisSettings",
     "FirstOrderPlant",
+    "MotorsSection",
     "OdriveAxis",
     "OdriveTwin",
     "OdriveTwinConfig",

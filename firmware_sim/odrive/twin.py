@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import math
 import threading
 import time
 from collections import Counter
@@ -29,7 +30,6 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from firmware_sim.faults import LossyDelayLink
-from hal.motors.config import MotorsConfig
 from hal.motors.odrive_protocol import (
     MAX_NODE_ID,
     WATCHDOG_ERROR_BIT_0_5,
@@ -43,6 +43,7 @@ from hal.motors.odrive_protocol import (
     encode,
     split_arbitration_id,
 )
+from robotd.description import RobotParams, WheelTransmission
 
 from .axis import AxisSettings, OdriveAxis
 from .plant import AxisPlant
@@ -98,13 +99,40 @@ class OdriveTwinConfig(BaseModel):
         )
 
 
-def twin_config_for(motors: MotorsConfig, **overrides: Any) -> OdriveTwinConfig:
-    """The twin that matches a driver configuration: node ids [left, right], the ramp rate in
-    motor turns/s^2, the watchdog error bit; `overrides` set any other OdriveTwinConfig key."""
+class MotorsSection(BaseModel):
+    """What the twin reads of a robotd [motors] section (every other key is the driver's and is
+    ignored): the bus, the node ids [left, right], the transmission (robot description), the
+    VEL_RAMP rate [rim m/s^2], the watchdog error bit and the send timeout [s]. Validates a TOML
+    table or any object with these attributes (e.g. robotd's own MotorsConfig)."""
+
+    model_config = ConfigDict(frozen=True, extra="ignore", from_attributes=True)
+
+    interface: str = Field("socketcan", min_length=1, description="python-can interface")
+    channel: str = Field("can0", min_length=1, description="python-can channel")
+    node_id_left: int = Field(0, ge=0, le=MAX_NODE_ID)
+    node_id_right: int = Field(1, ge=0, le=MAX_NODE_ID)
+    transmission: WheelTransmission = Field(default_factory=WheelTransmission)
+    vel_ramp_rate: float = Field(RobotParams().wheel_accel_max, gt=0, description="[rim m/s^2]")
+    watchdog_error_bit: int = Field(WATCHDOG_ERROR_BIT_0_5)
+    send_timeout: float = Field(0.01, gt=0, description="[s]")
+
+    @property
+    def node_ids(self) -> tuple[int, int]:
+        """(left, right) node ids."""
+        return self.node_id_left, self.node_id_right
+
+
+def twin_config_for(motors: MotorsSection | Any, **overrides: Any) -> OdriveTwinConfig:
+    """The twin that matches a robotd [motors] section (a MotorsSection, or anything it validates
+    from): node ids [left, right], the VEL_RAMP rate in motor turns/s^2 as the ODrive would be
+    configured (from the described wheel radius and gear ratio), the watchdog error bit;
+    `overrides` set any other OdriveTwinConfig key."""
+    m = motors if isinstance(motors, MotorsSection) else MotorsSection.model_validate(motors)
+    t = m.transmission
     values: dict[str, Any] = {
-        "node_ids": motors.node_ids,
-        "vel_ramp_rate": motors.transmission.rim_limit_to_motor(motors.vel_ramp_rate),
-        "watchdog_error_bit": motors.watchdog_error_bit,
+        "node_ids": m.node_ids,
+        "vel_ramp_rate": m.vel_ramp_rate * t.gear_ratio / (2.0 * math.pi * t.wheel_radius),
+        "watchdog_error_bit": m.watchdog_error_bit,
     }
     values.update(overrides)
     return OdriveTwinConfig.model_validate(values)

@@ -3,7 +3,7 @@ sensors + MJPEG camera, in real time, with fault switches. See docs/firmware-sim
 
 from .config import RigConfigError, SimRigConfig, load_robotd_sections
 from .faults import FAULT_KINDS, FaultError, FaultSchedule, FaultSpec, parse_fault
-from .rig import RigDriverConfigs, RigTruth, SimRig
+from .rig import RigEndpoints, RigTruth, SimRig
 
 __all__ = [
     "FAULT_KINDS",
@@ -11,7 +11,7 @@ __all__ = [
     "FaultSchedule",
     "FaultSpec",
     "RigConfigError",
-    "RigDriverConfigs",
+    "RigEndpoints",
     "RigTruth",
     "SimRig",
     "SimRigConfig",

@@ -1,10 +1,12 @@
-"""The rig's configuration, built from the same models the daemon's drivers use.
+"""The rig's configuration: the twin's own reading of a robotd config, plus the rig's settings.
 
-`SimRigConfig` holds the driver-side sections ([motors], [ultrasonic], [camera] of a robotd
-config) plus the camera's pinhole model and the rig's own settings. The twin is derived from the
-driver sections (node ids, gear ratio, wheel radius, mirrored motors, sensor mounts), so the twin
-and the drivers agree by construction. `load_robotd_sections` reads those sections from a robotd
-TOML file and ignores everything else in it.
+`SimRigConfig` holds what the twin needs of the daemon's [motors] (bus, node ids, transmission,
+ramp rate, watchdog bit), [ultrasonic] (sensor names, mounts, cones), [camera] (enabled,
+[camera.model]) and [planning.robot] (footprint), parsed into the twin's own models
+(`MotorsSection`, `UltrasonicSection`) and the robot description's (robotd.description). Nothing of
+the drivers is imported: the twin mirrors the robot from the description's numbers and, with
+`truth`, can simulate a robot that differs from them on purpose. `load_robotd_sections` reads
+those sections from a robotd TOML file and ignores everything else in it.
 """
 
 from __future__ import annotations
@@ -13,16 +15,22 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
+from firmware_sim.odrive import MotorsSection
+from firmware_sim.truth import TruthOverride
 from firmware_sim.world import PhysicsParams
-from hal.camera.config import CameraConfig
-from hal.motors.config import MotorsConfig
-from hal.ultrasonic.config import UltrasonicConfig
-from robotd.perception.camera_model import CameraModelParams
+from robotd.description import (
+    CameraModelParams,
+    RobotDescription,
+    RobotParams,
+    UltrasonicMount,
+    description_from_config,
+    paper_mounts,
+)
 
-#: keys of the daemon's [camera] that are not the driver's CameraConfig (robotd.service.config)
-CAMERA_MODEL_KEY = "model"  # sub-table: the camera's pinhole model and mount (CameraModelParams)
+#: keys of the daemon's [camera] the rig reads (the rest is the driver's CameraConfig)
+CAMERA_MODEL_KEY = "model"  # sub-table: the camera's pinhole model, distortion and mount
 CAMERA_ENABLED_KEY = "enabled"  # false: the robot has no camera (the rig renders none)
 
 
@@ -30,16 +38,47 @@ class RigConfigError(ValueError):
     """A robotd config file that cannot be read or has a bad [motors], [ultrasonic] or [camera]."""
 
 
+class SensorMount(UltrasonicMount):
+    """One [[ultrasonic.sensors]] entry as the twin reads it: name, mount, cone, range (the
+    driver's keys, port and timing, are ignored)."""
+
+    model_config = ConfigDict(frozen=True, extra="ignore", from_attributes=True)
+
+
+class UltrasonicSection(BaseModel):
+    """What the twin reads of a robotd [ultrasonic] section: the sensors (other keys ignored)."""
+
+    model_config = ConfigDict(frozen=True, extra="ignore", from_attributes=True)
+
+    sensors: tuple[SensorMount, ...] = Field(
+        default_factory=lambda: tuple(SensorMount.model_validate(m.model_dump()) for m in paper_mounts())
+    )
+
+    @field_validator("sensors", mode="before")
+    @classmethod
+    def _as_tables(cls, value: Any) -> Any:
+        if isinstance(value, (list, tuple)):
+            return [v.model_dump() if isinstance(v, BaseModel) else v for v in value]
+        return value
+
+    @property
+    def names(self) -> list[str]:
+        return [s.name for s in self.sensors]
+
+
 class SimRigConfig(BaseModel):
     """Everything a SimRig needs besides the scenario. SI units; times in seconds."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
-    motors: MotorsConfig = Field(default_factory=MotorsConfig, description="the daemon's [motors] section")
-    ultrasonic: UltrasonicConfig = Field(default_factory=UltrasonicConfig, description="the daemon's [ultrasonic]")
-    camera: CameraConfig = Field(default_factory=CameraConfig, description="the daemon's [camera] (source is replaced)")
+    motors: MotorsSection = Field(default_factory=MotorsSection, description="the daemon's [motors] (bus, nodes, transmission)")
+    ultrasonic: UltrasonicSection = Field(default_factory=UltrasonicSection, description="the daemon's [ultrasonic] sensors")
     camera_model: CameraModelParams = Field(
-        default_factory=CameraModelParams, description="image size, field of view, mount pose of the camera"
+        default_factory=CameraModelParams, description="the daemon's [camera.model]: image, intrinsics, distortion, mount"
+    )
+    robot: RobotParams = Field(default_factory=RobotParams, description="the daemon's [planning.robot]: footprint, wheels")
+    truth: TruthOverride = Field(
+        default_factory=TruthOverride, description="how the simulated robot differs from the described one (with the scenario's [truth])"
     )
     can_interface: str | None = Field(
         None, min_length=1, description="python-can interface of the twin's bus; None: motors.interface"
@@ -75,15 +114,25 @@ class SimRigConfig(BaseModel):
     def bus_channel(self) -> str:
         return self.can_channel or self.motors.channel
 
+    @property
+    def description(self) -> RobotDescription:
+        """The robot as the robotd config describes it (the twin's truth starts from this)."""
+        return RobotDescription(
+            body=self.robot,
+            transmission=self.motors.transmission,
+            ultrasonic=tuple(UltrasonicMount.model_validate(s.model_dump()) for s in self.ultrasonic.sensors),
+            camera=self.camera_model,
+            camera_enabled=self.camera_enabled,
+        )
+
 
 def load_robotd_sections(path: str | Path) -> dict[str, Any]:
-    """The [motors], [ultrasonic] and [camera] sections of a robotd config TOML, validated.
+    """The sections of a robotd config TOML the twin reads, validated into the twin's models.
 
-    Returns {"motors": MotorsConfig, "ultrasonic": UltrasonicConfig, "camera": CameraConfig,
-    "camera_model": CameraModelParams, "camera_enabled": bool}, each the default when absent:
-    [camera] is the driver's CameraConfig plus, as in robotd's config, ``enabled`` and a
-    [camera.model] sub-table (the camera's pinhole model and mount). Every other section is
-    ignored. Raises RigConfigError naming the file, the section and the key.
+    Returns {"motors": MotorsSection, "ultrasonic": UltrasonicSection, "camera_model":
+    CameraModelParams, "camera_enabled": bool, "robot": RobotParams}, each the default when absent
+    (keyword arguments for SimRigConfig). Every other key is ignored. Raises RigConfigError naming
+    the file, the section and the key.
     """
     source = Path(path)
     try:
@@ -93,19 +142,31 @@ def load_robotd_sections(path: str | Path) -> dict[str, Any]:
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise RigConfigError(f"{source}: not valid TOML: {exc}") from None
     camera = _table(source, data, "camera")
-    model = camera.pop(CAMERA_MODEL_KEY, {})
+    model = camera.get(CAMERA_MODEL_KEY, {})
     if not isinstance(model, dict):
         raise RigConfigError(f"{source}: [camera] {CAMERA_MODEL_KEY}: expected a table")
-    enabled = camera.pop(CAMERA_ENABLED_KEY, True)
+    enabled = camera.get(CAMERA_ENABLED_KEY, True)
     if not isinstance(enabled, bool):
         raise RigConfigError(f"{source}: [camera] {CAMERA_ENABLED_KEY}: expected true or false, got {enabled!r}")
-    return {
-        "motors": _validate(source, "motors", MotorsConfig, _table(source, data, "motors")),
-        "ultrasonic": _validate(source, "ultrasonic", UltrasonicConfig, _table(source, data, "ultrasonic")),
-        "camera": _validate(source, "camera", CameraConfig, camera),
+    planning = _table(source, data, "planning")
+    robot = planning.get("robot", {})
+    if not isinstance(robot, dict):
+        raise RigConfigError(f"{source}: [planning] robot: expected a table")
+    sections = {
+        "motors": _validate(source, "motors", MotorsSection, _table(source, data, "motors")),
+        "ultrasonic": _validate(source, "ultrasonic", UltrasonicSection, _table(source, data, "ultrasonic")),
         "camera_model": _validate(source, f"camera.{CAMERA_MODEL_KEY}", CameraModelParams, model),
         "camera_enabled": enabled,
+        "robot": _validate(source, "planning.robot", RobotParams, robot),
     }
+    try:
+        description_from_config(data)  # the description's own checks across sections (one wheel radius)
+    except ValidationError as exc:
+        problems = "; ".join(str(err["msg"]).removeprefix("Value error, ") for err in exc.errors())
+        raise RigConfigError(f"{source}: {problems}") from None
+    except ValueError as exc:
+        raise RigConfigError(f"{source}: {exc}") from None
+    return sections
 
 
 def _table(source: Path, data: dict[str, Any], name: str) -> dict[str, Any]:

@@ -34,12 +34,10 @@ import numpy.typing as npt
 
 from firmware_sim.camera.twin import CameraTwin, CameraTwinParams
 from firmware_sim.odrive import OdriveTwin, WorldPlant, twin_config_for
+from firmware_sim.truth import RobotTruth
 from firmware_sim.ultrasonic_twin import UltrasonicTwin
 from firmware_sim.world import Scenario, World
-from hal.camera.config import CameraConfig
-from hal.motors.config import MotorsConfig
 from hal.motors.odrive_protocol import AxisError, axis_error_names
-from hal.ultrasonic.config import UltrasonicConfig
 
 from .config import SimRigConfig
 from .faults import FaultError, FaultSchedule, FaultSpec
@@ -83,12 +81,14 @@ class RigTruth:
 
 
 @dataclass(frozen=True)
-class RigDriverConfigs:
-    """The daemon's driver sections pointed at this rig: the twin's bus, ptys and stream."""
+class RigEndpoints:
+    """Where a daemon's drivers find this rig: the twin's CAN bus (python-can interface and
+    channel), each ultrasonic sensor's pty (name -> path), the camera's MJPEG URL (None: no camera)."""
 
-    motors: MotorsConfig
-    ultrasonic: UltrasonicConfig
-    camera: CameraConfig | None
+    can_interface: str
+    can_channel: str
+    ultrasonic_ports: dict[str, str]
+    camera_url: str | None
 
 
 class _LockedWorldPlant:
@@ -119,9 +119,10 @@ class SimRig:
     """A scenario brought to life: World, ODrive twin on CAN, pty sonars, MJPEG camera.
 
     scenario: a validated Scenario (see firmware_sim.world.random_field.resolve_scenario);
-    config: SimRigConfig (driver sections + rig settings); faults: timed faults switched by the
-    rig's clock (FaultSpec; see faults.py). The World is built here (a bad start pose raises
-    ScenarioError); buses, ptys and sockets are opened by `start` and closed by `stop`. A
+    config: SimRigConfig (the robot as described + rig settings); faults: timed faults switched by
+    the rig's clock (FaultSpec; see faults.py). The World is built here with the simulated robot,
+    `RobotTruth` from config.description changed by config.truth and the scenario's [truth]
+    (`truth`); a bad start pose raises ScenarioError; buses, ptys and sockets are opened by `start` and closed by `stop`. A
     restarted rig keeps its World (time goes on) with fresh twins, ptys and a fresh stream port.
     """
 
@@ -136,7 +137,9 @@ class SimRig:
         self.config = config or SimRigConfig()
         self.scenario = scenario
         self.lock = threading.RLock()
-        self._world = World(scenario, seed=self.config.seed, physics=self.config.physics)
+        #: the simulated robot: the description's numbers, changed by the rig's and the scenario's overrides
+        self.robot = RobotTruth.from_description(self.config.description, self.config.truth.combined(scenario.truth))
+        self._world = World(scenario, seed=self.config.seed, robot=self.robot, physics=self.config.physics)
         self._faults = list(faults)
         for spec in self._faults:
             self._check_fault(spec)
@@ -202,11 +205,11 @@ class SimRig:
             encoder_period=cfg.encoder_period,
             watchdog_timeout=cfg.axis_watchdog,
         )
-        plant = _LockedWorldPlant(WorldPlant(self._world, cfg.motors.transmission), self.lock)
+        plant = _LockedWorldPlant(WorldPlant(self._world, self.robot), self.lock)
         self._odrive = OdriveTwin(self._bus, plant, twin_cfg)
         self._ultrasonic = UltrasonicTwin(
             self._world,
-            cfg.ultrasonic.sensors,
+            self.robot.ultrasonic,
             rate_hz=cfg.ultrasonic_rate_hz,
             noise=cfg.ultrasonic_noise,
             link_dir=cfg.link_dir,
@@ -220,7 +223,7 @@ class SimRig:
                 port=cfg.camera_port,
                 seed=cfg.seed,
             )
-            self._camera = CameraTwin(self._world, params, lock=self.lock)
+            self._camera = CameraTwin(self._world, params, lock=self.lock, camera=self.robot.camera)
 
     def stop(self) -> None:
         """Stop every thread (joined), close the ptys, the stream's sockets and the bus. Idempotent."""
@@ -310,15 +313,11 @@ class SimRig:
             "camera_url": self.camera_url if self.config.camera_enabled else None,
         }
 
-    def driver_configs(self) -> RigDriverConfigs:
-        """The configured driver sections, pointed at this rig's bus, ptys and stream."""
+    def endpoints(self) -> RigEndpoints:
+        """Where the drivers find this running rig: its bus, ptys and stream."""
         interface, channel = self.can_bus
-        motors = self.config.motors.model_copy(update={"interface": interface, "channel": channel})
-        ultrasonic = self.config.ultrasonic.with_ports(self.ultrasonic_ports)
-        camera = None
-        if self.config.camera_enabled:
-            camera = self.config.camera.model_copy(update={"source": self.camera_url, "backend": "ffmpeg"})
-        return RigDriverConfigs(motors=motors, ultrasonic=ultrasonic, camera=camera)
+        camera_url = self.camera_url if self.config.camera_enabled else None
+        return RigEndpoints(interface, channel, self.ultrasonic_ports, camera_url)
 
     @staticmethod
     def _running(part: Any, what: str) -> Any:

@@ -5,11 +5,13 @@ wheel speeds are rim speeds [m/s], [left, right].
 """
 
 from .physics import PhysicsParams
+from .primitives import Primitives, wall_primitives
 from .scenario import Scenario, ScenarioError, load_scenario, parse_scenario, scenario_from_toml, shipped_scenario_names
-from .world import World, wall_obstacles
+from .world import World
 
 __all__ = [
     "PhysicsParams",
+    "Primitives",
     "Scenario",
     "ScenarioError",
     "World",
@@ -17,5 +19,5 @@ __all__ = [
     "parse_scenario",
     "scenario_from_toml",
     "shipped_scenario_names",
-    "wall_obstacles",
+    "wall_primitives",
 ]

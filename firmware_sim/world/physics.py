@@ -1,23 +1,31 @@
-"""Wheel and body physics of the differential-drive robot.
+"""Wheel and body physics of the differential-drive robot: the twin's own model and integrator.
 
-Model, per wheel (rim speed v [m/s], set-point u [m/s] clamped to ±wheel_speed_max):
+State (world frame, REP-103): pose x, y [m], yaw [rad]; rim speeds v = [v_L, v_R] [m/s]; wheel
+angles [rad]; path length [m]. Over one substep h [s] the inputs are held: the set-points u
+(clamped to ±wheel_speed_max), a random acceleration d and a slip ratio s per wheel. The state
+follows the ODE
 
-    first-order response    Δv = (u - v)(1 - exp(-h / τ))         over one substep h [s]
-    acceleration limit      |Δv| <= wheel_accel_max · h
-    torque limit            |(m/2)(Δv/h) + c·v| <= wheel_torque_max / wheel_radius
-                            (each wheel carries half the mass m; c is the linear damping)
-    disturbance             v += d(t) · h, d an Ornstein-Uhlenbeck acceleration [m/s^2]
-                            (std disturbance_std, correlation time disturbance_correlation_time):
-                            the paper's random, time-varying external interference
-    holding                 a wheel commanded to 0 whose response (before the disturbance) is
-                            slower than holding_speed stops: static friction holds a standing
-                            wheel against the disturbance, whatever the substep h
+    drive          a = clip((u - v) / τ, ±wheel_accel_max)         (the motor's velocity loop)
+    torque limit   a clipped to [(-F - c v - f(v)) / (m/2), (F - c v - f(v)) / (m/2)]
+                   F = wheel_torque_max / wheel_radius, c the viscous damping, f(v) the rolling
+                   friction rolling_friction · tanh(v / 0.01 m/s); each wheel carries half the mass
+    wheels         dv/dt = a + d,   d(angle)/dt = v / wheel_radius
+    ground         g = v (1 - s)  (slip: the ground moves slower than the rim)
+    body           dx/dt = V cos yaw, dy/dt = V sin yaw, dyaw/dt = Ω,
+                   V = (g_R + g_L) / 2, Ω = (g_R - g_L) / track_width
 
-The ground moves with v_ground = v (1 - s), s an optional OU slip ratio per wheel (std slip_std);
-the encoders see the rim speed v, plus optional white noise (encoder_noise_std) when read.
-The body twist comes from the ground speeds (v = (v_R + v_L)/2, ω = (v_R - v_L)/track) averaged
-over the substep, integrated with the exact arc (robotd.planning.kinematics.integrate_arc).
-All randomness comes from the generator handed in, so a seed reproduces a run exactly.
+integrated with the classical fourth-order Runge-Kutta method (a substep is split into RK4 steps
+no longer than τ/2, inside RK4's stability region even for a stiff, fast wheel). d is an Ornstein-Uhlenbeck
+acceleration (std disturbance_std, correlation time disturbance_correlation_time: the paper's
+random, time-varying external interference), s an optional OU slip ratio (std slip_std); both are
+advanced exactly between substeps. Holding: a wheel commanded to 0 whose speed at the end of the
+substep (without the disturbance) would be below holding_speed is held still for the whole
+substep (speed 0, no disturbance), as static friction holds a standing wheel. The
+encoders see the rim speed v, plus optional white noise (encoder_noise_std) when read. All
+randomness comes from the generator handed in, so a seed reproduces a run exactly.
+
+This is the twin's own code: it shares nothing with robotd's planning kinematics, so a model error
+there shows in the benchmarks. The robot's numbers come from `firmware_sim.truth.RobotTruth`.
 """
 
 from __future__ import annotations
@@ -28,10 +36,16 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
-from robotd.planning.kinematics import integrate_arc, wheels_to_twist
-from robotd.planning.params import RobotParams
+from firmware_sim.truth import RobotTruth
 
 FloatArray = NDArray[np.float64]
+
+_FRICTION_SPEED = 0.01  # [m/s] rolling friction reaches 76 % of its value at this rim speed (tanh)
+_STIFF_STEP = 0.5  # RK4 steps no longer than this many wheel time constants
+_MAX_RK4_STEPS = 1000  # per substep
+
+# state vector layout
+_X, _Y, _YAW, _VL, _VR, _AL, _AR, _S = range(8)
 
 
 class PhysicsParams(BaseModel):
@@ -46,6 +60,7 @@ class PhysicsParams(BaseModel):
     wheel_speed_max: float = Field(0.6, gt=0, description="motor's top rim speed [m/s]; set-points are clamped")
     mass: float = Field(2.5, gt=0, description="robot mass [kg] (table 1)")
     damping: float = Field(0.02, ge=0, description="linear damping per wheel [N s/m] (table 1)")
+    rolling_friction: float = Field(0.05, ge=0, description="rolling (Coulomb) friction force per wheel [N]")
     disturbance_std: float = Field(0.3, ge=0, description="std of the random wheel acceleration [m/s^2]")
     disturbance_correlation_time: float = Field(0.5, gt=0, description="correlation time of the disturbance [s]")
     holding_speed: float = Field(0.01, ge=0, description="a wheel commanded to 0 below this rim speed stops [m/s]")
@@ -66,62 +81,115 @@ class DriveState:
     """State and integration of the two driven wheels and the body pose.
 
     pose: (3,) x, y [m], yaw [rad] in the world frame. wheel_speeds: (2,) realised rim speeds
-    [left, right] [m/s]. wheel_angles: (2,) cumulative rim angle [rad] (what an encoder counts).
+    [left, right] [m/s]. wheel_angles: (2,) cumulative wheel angle [rad] (what an encoder counts).
     """
 
     def __init__(
         self,
         pose: FloatArray,
-        robot: RobotParams,
+        robot: RobotTruth,
         params: PhysicsParams,
         rng: np.random.Generator,
     ) -> None:
-        self.pose = np.asarray(pose, dtype=float).copy()
         self.robot = robot
         self.params = params
         # independent streams, so enabling slip does not change the disturbance sequence
         self._disturbance_rng, self._slip_rng = rng.spawn(2)
-        self.wheel_speeds = np.zeros(2)
-        self.wheel_angles = np.zeros(2)
+        self._state = np.zeros(8)
+        self._state[:3] = np.asarray(pose, dtype=float)[:3]
         self.disturbance = np.zeros(2)
         self.slip = np.zeros(2)
-        self.distance_travelled = 0.0
 
-    def wheel_increment(self, setpoints: FloatArray, h: float) -> FloatArray:
-        """Change of rim speed (2,) [m/s] over h [s] toward setpoints, before the disturbance."""
+    # ------------------------------------------------------------------ views of the state
+    @property
+    def pose(self) -> FloatArray:
+        return self._state[_X : _YAW + 1].copy()
+
+    @property
+    def wheel_speeds(self) -> FloatArray:
+        return self._state[_VL : _VR + 1].copy()
+
+    @property
+    def wheel_angles(self) -> FloatArray:
+        return self._state[_AL : _AR + 1].copy()
+
+    @property
+    def distance_travelled(self) -> float:
+        return float(self._state[_S])
+
+    # ------------------------------------------------------------------ dynamics
+    def _drive_acceleration(self, u: FloatArray, v: FloatArray) -> FloatArray:
+        """(2,) rim acceleration [m/s^2] the motors produce at rim speed v toward set-points u."""
         p = self.params
-        u = np.clip(setpoints, -p.wheel_speed_max, p.wheel_speed_max)
-        dv = (u - self.wheel_speeds) * (1.0 - math.exp(-h / p.wheel_time_constant))
-        dv = np.clip(dv, -p.wheel_accel_max * h, p.wheel_accel_max * h)
+        a = np.clip((u - v) / p.wheel_time_constant, -p.wheel_accel_max, p.wheel_accel_max)
         force_max = p.wheel_torque_max / self.robot.wheel_radius
+        resist = p.damping * v + p.rolling_friction * np.tanh(v / _FRICTION_SPEED)
         half_mass = 0.5 * p.mass
-        resist = p.damping * self.wheel_speeds
-        lo = (-force_max - resist) / half_mass * h
-        hi = (force_max - resist) / half_mass * h
-        return np.clip(dv, lo, hi)
+        return np.clip(a, (-force_max - resist) / half_mass, (force_max - resist) / half_mass)
+
+    def _derivative(self, y: FloatArray, u: FloatArray, d: FloatArray, slip: FloatArray,
+                    held: NDArray[np.bool_]) -> FloatArray:
+        v = np.where(held, 0.0, y[_VL : _VR + 1])
+        ground = v * (1.0 - slip)
+        speed = 0.5 * (ground[0] + ground[1])
+        yaw_rate = (ground[1] - ground[0]) / self.robot.track_width
+        out = np.empty(8)
+        out[_X] = speed * math.cos(y[_YAW])
+        out[_Y] = speed * math.sin(y[_YAW])
+        out[_YAW] = yaw_rate
+        out[_VL : _VR + 1] = np.where(held, 0.0, self._drive_acceleration(u, v) + d)
+        out[_AL : _AR + 1] = v / self.robot.wheel_radius
+        out[_S] = abs(speed)
+        return out
+
+    def _rk4(self, y: FloatArray, u: FloatArray, d: FloatArray, slip: FloatArray, h: float,
+             held: NDArray[np.bool_]) -> FloatArray:
+        k1 = self._derivative(y, u, d, slip, held)
+        k2 = self._derivative(y + 0.5 * h * k1, u, d, slip, held)
+        k3 = self._derivative(y + 0.5 * h * k2, u, d, slip, held)
+        k4 = self._derivative(y + h * k3, u, d, slip, held)
+        return y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+    def _steps(self, h: float) -> int:
+        return min(_MAX_RK4_STEPS, max(1, math.ceil(h / (_STIFF_STEP * self.params.wheel_time_constant) - 1e-9)))
+
+    def _motor_only(self, u: FloatArray, h: float) -> FloatArray:
+        """(2,) rim speeds after h [s] under the motors alone (no disturbance), RK4."""
+        n = self._steps(h)
+        dt = h / n
+        v = self._state[_VL : _VR + 1].copy()
+        for _ in range(n):
+            k1 = self._drive_acceleration(u, v)
+            k2 = self._drive_acceleration(u, v + 0.5 * dt * k1)
+            k3 = self._drive_acceleration(u, v + 0.5 * dt * k2)
+            k4 = self._drive_acceleration(u, v + dt * k3)
+            v = v + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        return v
+
+    def _integrate(self, u: FloatArray, h: float, held: NDArray[np.bool_]) -> FloatArray:
+        n = self._steps(h)
+        y = self._state.copy()
+        y[_VL : _VR + 1][held] = 0.0
+        for _ in range(n):
+            y = self._rk4(y, u, self.disturbance, self.slip, h / n, held)
+        return y
 
     def substep(self, setpoints: FloatArray, h: float) -> None:
         """Advance wheels and pose by one substep h [s] with the given rim set-points (2,) [m/s]."""
         p = self.params
-        before = self.wheel_speeds.copy()
+        u = np.clip(np.asarray(setpoints, dtype=float), -p.wheel_speed_max, p.wheel_speed_max)
         self.disturbance = _ou_step(
             self.disturbance, p.disturbance_std, p.disturbance_correlation_time, h, self._disturbance_rng
         )
-        driven = before + self.wheel_increment(setpoints, h)
-        after = driven + self.disturbance * h
-        hold = (np.abs(setpoints) < 1e-9) & (np.abs(driven) < p.holding_speed)
-        after[hold] = 0.0
-        self.wheel_speeds = after
-        self.wheel_angles = self.wheel_angles + 0.5 * (before + after) * h / self.robot.wheel_radius
         self.slip = np.clip(_ou_step(self.slip, p.slip_std, p.slip_correlation_time, h, self._slip_rng), -0.5, 0.5)
-        ground = 0.5 * (before + after) * (1.0 - self.slip)
-        v, omega = wheels_to_twist(ground, self.robot.half_track)
-        self.pose = integrate_arc(self.pose, float(v), float(omega), h)
-        self.distance_travelled += abs(float(v)) * h
+        hold = np.abs(u) < 1e-9
+        if hold.any():
+            hold &= np.abs(self._motor_only(u, h)) < p.holding_speed
+        self._state = self._integrate(u, h, hold)
 
     def encoder_speeds(self, rng: np.random.Generator) -> FloatArray:
         """Rim speeds (2,) [m/s] as the encoders report them (with the configured noise)."""
         noise = self.params.encoder_noise_std
         if noise == 0.0:
-            return self.wheel_speeds.copy()
+            return self.wheel_speeds
         return self.wheel_speeds + noise * rng.standard_normal(2)

@@ -1,7 +1,7 @@
 """Reference path: a near-shortest collision-free path for a disc robot, independent of the planners.
 
 Visibility graph: every obstacle is grown by the robot radius (shapely buffer; default
-RobotParams().inflation, the radius the planners inflate obstacles by), the field is shrunk by it,
+RobotParams().inflation of the robot description, the radius the planners inflate obstacles by), the field is shrunk by it,
 and the free space is what remains. A shortest path in a polygonal free space bends only at its
 reflex corners, so those corners plus start and goal are the graph's nodes; two nodes are joined
 when the straight segment stays in the free space, weighted by its length; Dijkstra
@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from scipy import sparse
 from scipy.sparse.csgraph import dijkstra
 
-from robotd.planning.params import RobotParams
+from robotd.description import RobotParams
 
 from .geometry import superquadric_outline
 from .scenario import CircleSpec, PolygonSpec, Scenario, SuperquadricSpec

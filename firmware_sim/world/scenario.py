@@ -18,6 +18,8 @@ from typing import Annotated, Any, Literal, Union
 import shapely
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
 
+from firmware_sim.truth import TruthOverride
+
 from .physics import PhysicsParams
 
 
@@ -147,6 +149,7 @@ class Scenario(_Model):
     expect: Literal["reachable", "unreachable"] = "reachable"
     polygon_cover_tolerance: Annotated[Number, Field(gt=0, le=0.5)] = 0.05
     physics: PhysicsParams = PhysicsParams()
+    truth: TruthOverride = TruthOverride()
 
     @model_validator(mode="after")
     def _inside(self) -> "Scenario":

@@ -5,7 +5,8 @@ is the origin), yaw counter-clockwise from +x; metres, seconds, radians; wheel s
 speeds [m/s] ordered [left, right].
 
 This object is shared by the closed-loop benchmark and the sensor twins (ultrasonic, camera, CAN
-motors); the query methods below are their stable interface.
+motors); the query methods below are their stable interface. The robot in it is the twin's
+`RobotTruth` (the description's numbers, changed by the scenario's [truth] override).
 """
 
 from __future__ import annotations
@@ -17,8 +18,7 @@ import numpy as np
 import shapely
 from numpy.typing import ArrayLike, NDArray
 
-from robotd.planning.obstacles import ObstacleSet
-from robotd.planning.params import RobotParams
+from firmware_sim.truth import RobotTruth
 
 from .covering import cover_polygon
 from .geometry import (
@@ -32,13 +32,12 @@ from .geometry import (
 )
 from .motion import centre_at
 from .physics import DriveState, PhysicsParams
+from .primitives import Primitives, wall_primitives
 from .scenario import CircleSpec, PolygonSpec, Scenario, ScenarioError, SuperquadricSpec
 
 FloatArray = NDArray[np.float64]
 
-WALL_THICKNESS = 1.0  # [m] of the superquadric slabs that model the border for the planner
 EXACT_CLEARANCE_BELOW = 0.5  # [m] min_clearance is exact below this; contact is never missed
-WALL_EXPONENT = 10.0  # along the wall: flat to within 1e-6 over the field's side
 
 
 @lru_cache(maxsize=256)
@@ -46,37 +45,23 @@ def _cached_cover(local_vertices: tuple[tuple[float, float], ...], tolerance: fl
     return cover_polygon(shapely.Polygon(local_vertices), tolerance)
 
 
-def wall_obstacles(width: float, height: float) -> ObstacleSet:
-    """The border of [0, width] x [0, height] as four superquadric slabs just outside it.
-
-    Each slab is |x'/L|^(2·10) + |y'/t|^2 <= 1 with L the full side length and t = WALL_THICKNESS,
-    centred t outside the side: its inner face is flat over the whole side, and its pseudo distance
-    across the wall behaves like a circle's (quadratic), so inflating it by r moves the face by r.
-    """
-    t = WALL_THICKNESS
-    centres = [(0.5 * width, -t), (0.5 * width, height + t), (-t, 0.5 * height), (width + t, 0.5 * height)]
-    semi = [(width, t), (width, t), (height, t), (height, t)]
-    yaw = [0.0, 0.0, 0.5 * math.pi, 0.5 * math.pi]
-    return ObstacleSet.superquadrics(centres, semi, [(WALL_EXPONENT, 1.0)] * 4, yaw)
-
-
 class World:
     """A scenario brought to life: obstacles (moving ones in closed form), the robot, collisions.
 
     scenario: the validated scenario; seed: seeds every random process (disturbance, slip, encoder
-    noise); robot: geometry and limits (RobotParams, the single source of truth); physics: overrides
-    scenario.physics. Raises ScenarioError when the robot's footprint touches something at the start.
+    noise); robot: the simulated robot (default: robotd's default description with the scenario's
+    [truth] override); physics: overrides scenario.physics. Raises ScenarioError when the robot's footprint touches something at the start.
     """
 
     def __init__(
         self,
         scenario: Scenario,
         seed: int = 0,
-        robot: RobotParams | None = None,
+        robot: RobotTruth | None = None,
         physics: PhysicsParams | None = None,
     ) -> None:
         self.scenario = scenario
-        self.robot = robot or RobotParams()
+        self.robot = robot or RobotTruth.from_description(None, scenario.truth)
         self.physics = physics or scenario.physics
         self.width = float(scenario.world.width)
         self.height = float(scenario.world.height)
@@ -138,7 +123,7 @@ class World:
         self._bound = np.array([s.bounding_radius for s in shapes], dtype=float)
         self._anchor = np.array([s.local_outline[0] for s in shapes], dtype=float).reshape(-1, 2)
         self._covers = covers
-        self._walls = wall_obstacles(self.width, self.height)
+        self._walls = wall_primitives(self.width, self.height)
 
     # ------------------------------------------------------------------ state
     @property
@@ -229,8 +214,8 @@ class World:
         refs, _ = self.obstacle_states()
         return [s.outline_at(r) for s, r in zip(self._shapes, refs)]
 
-    def ideal_obstacles(self, include_walls: bool = True) -> ObstacleSet:
-        """The obstacles as the planner models them, at the current time, with current velocities.
+    def ideal_obstacles(self, include_walls: bool = True) -> Primitives:
+        """The obstacles as analytic primitives, at the current time, with current velocities.
 
         Circles and superquadrics as given; each polygon as covering circles (union contains the
         polygon, reaching at most scenario.polygon_cover_tolerance beyond it). include_walls adds
@@ -238,20 +223,20 @@ class World:
         time, so the set is "at t = 0" of an observation taken now.
         """
         refs, vels = self.obstacle_states()
-        parts: list[ObstacleSet] = []
+        parts: list[Primitives] = []
         for i, shape in enumerate(self._shapes):
             if shape.kind == "circle":
-                parts.append(ObstacleSet.circles(refs[i : i + 1], shape.radius, vels[i : i + 1]))
+                parts.append(Primitives.circles(refs[i : i + 1], shape.radius, vels[i : i + 1]))
             elif shape.kind == "superquadric":
                 parts.append(
-                    ObstacleSet.superquadrics(refs[i : i + 1], shape.semi_axes, shape.exponents, shape.yaw, vels[i : i + 1])
+                    Primitives.superquadrics(refs[i : i + 1], shape.semi_axes, shape.exponents, shape.yaw, vels[i : i + 1])
                 )
             else:
                 centres, radii = self._covers[i]
-                parts.append(ObstacleSet.circles(centres + refs[i], radii, np.repeat(vels[i : i + 1], len(radii), 0)))
+                parts.append(Primitives.circles(centres + refs[i], radii, np.repeat(vels[i : i + 1], len(radii), 0)))
         if include_walls:
             parts.append(self._walls)
-        return ObstacleSet.concat(parts)
+        return Primitives.concat(parts)
 
     # ------------------------------------------------------------------ collision and clearance
     def obstacle_clearances(self, pose: ArrayLike | None = None, t: float | None = None) -> FloatArray:

@@ -33,6 +33,7 @@ from robotd.planning.params import ControllerParams
 from robotd.planning.types import Goal, Observation
 
 from . import nav_metrics as m
+from .world_obstacles import ideal_obstacles
 
 PLANNERS = ("classic-dwa", "dwa-mpa", "dwa-impa")
 STATUSES = ("reached", "collision", "timeout", "unreachable")
@@ -53,7 +54,7 @@ PerceptionFactory = Callable[[World, int], Perception]
 
 def _ideal(world: World, seed: int) -> Perception:
     def observe(w: World) -> Perceived:
-        return Perceived(w.robot_pose, w.encoder_speeds(), w.ideal_obstacles())
+        return Perceived(w.robot_pose, w.encoder_speeds(), ideal_obstacles(w))
 
     return observe
 

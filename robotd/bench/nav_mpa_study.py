@@ -25,6 +25,8 @@ from robotd.description import RobotParams
 from robotd.planning.global_planner import GlobalPlanner
 from robotd.planning.params import GlobalPlannerParams
 
+from .world_obstacles import ideal_obstacles
+
 CONVERGED_WITHIN = 0.01  # relative to the final best fitness
 
 UNLIMITED_BUDGET = 1e6  # [s]
@@ -56,7 +58,7 @@ def plan_once(scenario: Scenario, variant: str, seed: int, iterations: int | Non
     start = np.array([scenario.start.x, scenario.start.y])
     goal = np.array([scenario.goal.x, scenario.goal.y])
     t0 = time.perf_counter()
-    plan = planner.plan(start, goal, world.ideal_obstacles(), bounds, np.random.default_rng(seed), warm_start=None)
+    plan = planner.plan(start, goal, ideal_obstacles(world), bounds, np.random.default_rng(seed), warm_start=None)
     return {
         "scenario": scenario.name,
         "variant": variant,

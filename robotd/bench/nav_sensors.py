@@ -22,7 +22,6 @@ from firmware_sim.camera.renderer import CameraRenderer
 from firmware_sim.camera.twin import view_of
 from firmware_sim.ultrasonic_twin import UltrasonicTwin
 from firmware_sim.world import World
-from firmware_sim.world.world import wall_obstacles
 from hal.ultrasonic import UltrasonicConfig, UltrasonicDriver, paper_layout
 from robotd.perception.camera_model import CameraModel
 from robotd.perception.camera_obstacles import CameraObstacleDetector
@@ -30,6 +29,7 @@ from robotd.perception.pipeline import PerceptionPipeline
 from robotd.planning.obstacles import ObstacleSet
 
 from .nav_episode import Perceived, Perception, register_perception
+from .world_obstacles import wall_obstacles
 
 JPEG_QUALITY = 85  # as the camera twin's MJPEG stream
 
@@ -39,7 +39,8 @@ def sensors_perception(world: World, seed: int) -> Perception:
     twin = UltrasonicTwin(world, sensors, open_ptys=False, seed=seed)
     driver = UltrasonicDriver(UltrasonicConfig(sensors=sensors))
     model = CameraModel()
-    renderer = CameraRenderer(model, seed=seed)
+    assert world.robot.camera is not None
+    renderer = CameraRenderer(world.robot.camera, seed=seed)  # the simulated camera: the twin's own truth
     detector = CameraObstacleDetector(model)
     pipeline = PerceptionPipeline(sensors=sensors)
     walls = wall_obstacles(world.width, world.height)

@@ -104,7 +104,7 @@ def run(*, width: int = 320, ranges: Sequence[float] = DEFAULT_RANGES, sizes: Se
         subpixel: bool = True) -> list[CaseResult]:
     """All cases; the camera is the default mount with the image `width` x 3/4 width."""
     model = CameraModel(CameraModelParams(width=width, height=width * 3 // 4))
-    renderer = CameraRenderer(model, RenderParams(), seed=11)
+    renderer = CameraRenderer(model.params, RenderParams(), seed=11)
     params = CameraPerceptionParams(max_range=max_range, subpixel=subpixel)
     results = []
     seed = 0

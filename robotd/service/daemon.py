@@ -275,8 +275,8 @@ class Daemon:
         rig_cfg = SimRigConfig(
             motors=cfg.motors,
             ultrasonic=cfg.ultrasonic,
-            camera=cfg.camera.driver_config(),
             camera_model=cfg.camera.model,
+            robot=cfg.planning.robot,
             can_interface="virtual",
             can_channel=f"robotd-sim-{os.getpid()}-{id(self):x}",
             tick_period=cfg.sim.tick_period,
@@ -289,12 +289,13 @@ class Daemon:
             await asyncio.to_thread(self.rig.start)
         except Exception as exc:
             raise StartupError(f"sim: cannot start the simulated robot: {exc}") from exc
-        drivers = self.rig.driver_configs()
-        interface, channel = self.rig.can_bus
-        log.info("sim: scenario %s; motors on %s:%s, ultrasonic on %s, camera %s", cfg.sim.scenario, interface, channel,
-                 ", ".join(f"{n}={p}" for n, p in self.rig.ultrasonic_ports.items()),
-                 drivers.camera.source if drivers.camera is not None else "off")
-        return drivers.motors, drivers.ultrasonic, drivers.camera
+        ends = self.rig.endpoints()
+        motors = cfg.motors.model_copy(update={"interface": ends.can_interface, "channel": ends.can_channel})
+        ultrasonic = cfg.ultrasonic.with_ports(ends.ultrasonic_ports)
+        camera = None if ends.camera_url is None else cfg.camera.driver_config(ends.camera_url).model_copy(update={"backend": "ffmpeg"})
+        log.info("sim: scenario %s; motors on %s:%s, ultrasonic on %s, camera %s", cfg.sim.scenario, ends.can_interface,
+                 ends.can_channel, ", ".join(f"{n}={p}" for n, p in ends.ultrasonic_ports.items()), ends.camera_url or "off")
+        return motors, ultrasonic, camera
 
     async def _open_zenoh(self) -> None:
         from .recorder import Recorder

@@ -14,7 +14,8 @@ import pytest
 from firmware_sim.camera.mjpeg import MjpegServer
 from firmware_sim.camera.renderer import CameraRenderer, RenderParams, SceneView
 from firmware_sim.camera.twin import CameraTwin, CameraTwinParams, view_of
-from robotd.perception.camera_model import CameraModel, CameraModelParams
+from robotd.description import CameraModelParams
+from robotd.perception.camera_model import CameraModel
 
 RED = (30, 30, 220)
 GREEN = (40, 200, 40)
@@ -24,9 +25,14 @@ def box(x0, y0, x1, y1):
     return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=np.float64)
 
 
+#: where things should appear, by an independent implementation: perception's calibrated model
+#: of the same described camera (cv2's distortion), not the twin's own optics
+EXPECTED = CameraModel(CameraModelParams())
+
+
 @pytest.fixture(scope="module")
 def renderer():
-    return CameraRenderer(CameraModel(CameraModelParams()), RenderParams(noise_sigma=0.0))
+    return CameraRenderer(CameraModelParams(), RenderParams(noise_sigma=0.0))
 
 
 def render(renderer, outlines, heights, pose=(0.0, 0.0, 0.0), bounds=None, colours=None):
@@ -44,7 +50,7 @@ def close_to(c, ref, tol=40.0):
 
 
 def test_obstacle_appears_where_the_model_projects_it(renderer):
-    m = renderer.model
+    m = EXPECTED
     ob = box(3.0, -0.3, 3.6, 0.3)  # a 0.6 m box, front face at x = 3 m, 0.8 m tall
     img = render(renderer, [ob], [0.8], colours=[RED])
     # the front face's corners and centre projected with the same model
@@ -78,7 +84,7 @@ def test_nothing_is_visible_when_facing_away(renderer):
 
 
 def test_near_obstacle_hides_the_far_one(renderer):
-    m = renderer.model
+    m = EXPECTED
     far = box(5.0, -1.0, 5.4, 1.0)
     near = box(2.0, -0.2, 2.3, 0.2)
     for outlines, colours in (([far, near], [GREEN, RED]), ([near, far], [RED, GREEN])):
@@ -93,7 +99,7 @@ def test_long_face_passing_the_camera_is_clipped_and_ordered(renderer):
     """A long thin obstacle along the robot's left (from behind the camera to 8 m ahead) with a
     box in front of part of it: the near-plane clip keeps the face, and the pairwise order puts
     the box in front although the long face has the nearer closest point."""
-    m = renderer.model
+    m = EXPECTED
     long_wall = box(-3.0, 1.2, 8.0, 1.3)
     post = box(4.0, 0.7, 4.3, 1.0)
     img = render(renderer, [long_wall, post], [0.6, 0.6], colours=[GREEN, RED])
@@ -106,7 +112,7 @@ def test_long_face_passing_the_camera_is_clipped_and_ordered(renderer):
 
 def test_walls_and_sky(renderer):
     img = render(renderer, [], [], pose=(5.0, 5.0, 0.0), bounds=(0.0, 0.0, 10.0, 10.0))
-    m = renderer.model
+    m = EXPECTED
     uv, _ = m.project(np.array([[10.0 - 5.0 - 0.0, 0.0, 0.5]]))  # the wall at x = 10 m ahead
     assert close_to(colour_at(img, uv[0]), renderer.params.wall_bgr, tol=60)
     assert close_to(img[0, m.width // 2], renderer.params.sky_bgr, tol=10)
@@ -240,7 +246,7 @@ def test_real_world_obstacle_appears_where_the_model_says():
     heading = 0.3
     cam = CameraModel(CameraModelParams())
     eye = centre - (radius + 3.0 + cam.t_base[0]) * np.array([np.cos(heading), np.sin(heading)])
-    ren = CameraRenderer(cam, RenderParams(noise_sigma=0.0))
+    ren = CameraRenderer(cam.params, RenderParams(noise_sigma=0.0))
     img = ren.render(replace(view, pose=np.array([eye[0], eye[1], heading])), noise=False)
     h = 0.5 * world.obstacle_height(0)
     near_face = centre - radius * np.array([np.cos(heading), np.sin(heading)])

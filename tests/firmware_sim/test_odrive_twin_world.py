@@ -12,21 +12,32 @@ import numpy as np
 import pytest
 
 from firmware_sim.odrive import OdriveTwin, OdriveTwinConfig, WorldPlant
+from firmware_sim.truth import RobotTruth
 from firmware_sim.world import PhysicsParams, World, load_scenario
 from hal.motors import MotorsConfig, create_motor_driver
-from hal.motors.config import WheelTransmission
-from hal.motors.odrive_protocol import AxisState, ControlMode, EncoderEstimates, InputMode, SetAxisState
-from hal.motors.odrive_protocol import SetControllerMode, SetInputVel, decode, encode
+from hal.motors.odrive_protocol import (
+    AxisState,
+    ControlMode,
+    EncoderEstimates,
+    InputMode,
+    SetAxisState,
+    SetControllerMode,
+    SetInputVel,
+    decode,
+    encode,
+)
+from robotd.description import RobotDescription, WheelTransmission
 
 
-def quiet_world() -> World:
-    return World(load_scenario("env1"), physics=PhysicsParams(disturbance_std=0.0))
+def quiet_world(transmission: WheelTransmission | None = None) -> World:
+    robot = RobotTruth.from_description(RobotDescription(transmission=transmission or WheelTransmission()))
+    return World(load_scenario("env1"), robot=robot, physics=PhysicsParams(disturbance_std=0.0))
 
 
 def test_world_plant_converts_both_ways() -> None:
     transmission = WheelTransmission(gear_ratio=5.0, wheel_radius=0.18, direction_left=1, direction_right=-1)
-    world = quiet_world()
-    plant = WorldPlant(world, transmission)
+    world = quiet_world(transmission)
+    plant = WorldPlant(world)
     rim = 0.3
     motor = transmission.rim_speed_to_motor([rim, rim])
     plant.set_setpoints(motor)
@@ -41,7 +52,7 @@ def test_world_plant_converts_both_ways() -> None:
 
 def test_world_plant_can_leave_stepping_to_someone_else() -> None:
     world = quiet_world()
-    plant = WorldPlant(world, WheelTransmission(), step_world=False)
+    plant = WorldPlant(world, step_world=False)
     plant.set_setpoints(np.array([1.0, -1.0]))
     plant.advance(0.5)
     assert world.time == 0.0
@@ -55,7 +66,7 @@ def test_twin_ticks_move_the_robot_forward() -> None:
     try:
         transmission = WheelTransmission()
         world = quiet_world()
-        twin = OdriveTwin(twin_bus, WorldPlant(world, transmission), OdriveTwinConfig(watchdog_timeout=0.0))
+        twin = OdriveTwin(twin_bus, WorldPlant(world), OdriveTwinConfig(watchdog_timeout=0.0))
         start = world.robot_pose
         motor = transmission.rim_speed_to_motor([0.3, 0.3])
         for node, velocity in zip((0, 1), motor, strict=True):
@@ -86,7 +97,7 @@ def test_driver_drives_the_world_through_can() -> None:
     twin_bus = can.Bus(interface="virtual", channel=channel)
     config = MotorsConfig(interface="virtual", channel=channel)
     world = quiet_world()
-    twin = OdriveTwin(twin_bus, WorldPlant(world, config.transmission), OdriveTwinConfig(tick_period=0.01))
+    twin = OdriveTwin(twin_bus, WorldPlant(world), OdriveTwinConfig(tick_period=0.01))
     start = world.robot_pose
 
     async def body() -> None:

@@ -22,11 +22,13 @@ import pytest
 
 from firmware_sim.rig import FaultError, SimRig, SimRigConfig, parse_fault
 from firmware_sim.world import PhysicsParams, ScenarioError, load_scenario, parse_scenario
+from hal.camera.config import CameraConfig
 from hal.camera.driver import CameraDriver
 from hal.motors import MotorDriver, create_motor_driver
-from hal.motors.config import MotorsConfig, WheelTransmission
-from hal.ultrasonic import UltrasonicDriver
+from hal.motors.config import MotorsConfig
+from hal.ultrasonic import UltrasonicConfig, UltrasonicDriver
 from hal.ultrasonic.frame import FrameParser
+from robotd.description import WheelTransmission
 
 QUIET = PhysicsParams(disturbance_std=0.0)
 SIDE_WALL_RANGE = (2.0 - 0.2 * math.sin(math.pi / 4)) / math.cos(math.radians(30.0))  # [m], env1's start
@@ -39,6 +41,13 @@ def rig_config(**overrides: object) -> SimRigConfig:
     }
     values.update(overrides)
     return SimRigConfig.model_validate(values)
+
+
+def driver_motors(rig: SimRig) -> MotorsConfig:
+    """The daemon's [motors] as the rig was configured with, pointed at the rig's bus."""
+    ends = rig.endpoints()
+    values = {**rig.config.motors.model_dump(), "interface": ends.can_interface, "channel": ends.can_channel}
+    return MotorsConfig.model_validate(values)
 
 
 @pytest.fixture
@@ -191,14 +200,16 @@ def test_camera_stream_opens_with_videocapture(rig: SimRig) -> None:
         cap.release()
 
 
-def test_driver_configs_point_the_daemons_drivers_at_the_rig(rig: SimRig) -> None:
-    configs = rig.driver_configs()
-    assert (configs.motors.interface, configs.motors.channel) == rig.can_bus
-    assert {s.name: s.port for s in configs.ultrasonic.sensors} == rig.ultrasonic_ports
-    assert configs.camera is not None and configs.camera.source == rig.camera_url
+def test_endpoints_point_the_daemons_drivers_at_the_rig(rig: SimRig) -> None:
+    ends = rig.endpoints()
+    assert (ends.can_interface, ends.can_channel) == rig.can_bus
+    assert ends.ultrasonic_ports == rig.ultrasonic_ports and sorted(ends.ultrasonic_ports) == sorted(rig.config.ultrasonic.names)
+    assert ends.camera_url is not None and ends.camera_url == rig.camera_url
+    ultrasonic = UltrasonicConfig().with_ports(ends.ultrasonic_ports)
+    camera_config = CameraConfig(source=ends.camera_url, backend="ffmpeg")
 
     async def sonars() -> dict[str, float]:
-        driver = UltrasonicDriver(configs.ultrasonic)
+        driver = UltrasonicDriver(ultrasonic)
         driver.start()
         try:
             for _ in range(250):
@@ -211,7 +222,7 @@ def test_driver_configs_point_the_daemons_drivers_at_the_rig(rig: SimRig) -> Non
 
     ranges = asyncio.run(sonars())
     assert ranges["left"] == pytest.approx(SIDE_WALL_RANGE, abs=0.02)
-    camera = CameraDriver(configs.camera)
+    camera = CameraDriver(camera_config)
     camera.start()
     try:
         wait_until(lambda: camera.latest() is not None, timeout=10.0, what="a camera frame through hal.camera")
@@ -239,7 +250,7 @@ def test_motor_driver_drives_the_rigs_robot() -> None:
         start = rig.truth()
 
         async def body() -> None:
-            driver = create_motor_driver(rig.driver_configs().motors)
+            driver = create_motor_driver(driver_motors(rig))
             await driver.configure()
             await driver.activate()
             try:
@@ -270,7 +281,7 @@ def test_can_faults_switch_on_and_off() -> None:
         return rig.odrive.snapshot()["axes"][node]  # type: ignore[no-any-return]
 
     async def body() -> None:
-        driver = create_motor_driver(rig.driver_configs().motors)
+        driver = create_motor_driver(driver_motors(rig))
         await driver.configure()
         await driver.activate()
         loop = asyncio.get_running_loop()

@@ -11,7 +11,7 @@ import pytest
 from pydantic import ValidationError
 
 from firmware_sim.ultrasonic_twin import UltrasonicTwin
-from hal.ultrasonic import FrameParser, UltrasonicSensorConfig, paper_layout
+from hal.ultrasonic import FrameParser, UltrasonicConfig, UltrasonicSensorConfig, paper_layout
 from robotd.description import MountPose
 
 
@@ -206,7 +206,7 @@ def test_each_sensor_streams_on_its_own_pty(tmp_path: object) -> None:
             assert FrameParser().feed(got) == [1625, 1625]
         finally:
             os.close(fd)
-        cfg = twin.driver_config()
+        cfg = UltrasonicConfig(sensors=paper_layout()).with_ports(twin.ports)
         assert [s.port for s in cfg.sensors] == [ports[n] for n in twin.names]
     finally:
         twin.close()

@@ -160,12 +160,12 @@ def test_ideal_obstacles_model_every_shape_with_velocities() -> None:
     )
     w.step(2.0, [0.0, 0.0])
     obs = w.ideal_obstacles(include_walls=False)
-    np.testing.assert_allclose(obs.center[0], [6.0, 5.0])
-    np.testing.assert_allclose(obs.velocity[0], [0.5, 0.0])
+    np.testing.assert_allclose(obs.centres[0], [6.0, 5.0])
+    np.testing.assert_allclose(obs.velocities[0], [0.5, 0.0])
     np.testing.assert_allclose(obs.semi_axes[1], [1.0, 0.5])
     np.testing.assert_allclose(obs.exponents[1], [2.0, 3.0])
     assert obs.yaw[1] == pytest.approx(0.4)
-    circles = shapely.buffer(shapely.points(obs.center[2:]), obs.semi_axes[2:, 0], quad_segs=32)
+    circles = shapely.buffer(shapely.points(obs.centres[2:]), obs.semi_axes[2:, 0], quad_segs=32)
     union = shapely.union_all(circles)
     assert union.buffer(1e-6).covers(shapely.Polygon(U_SHAPE))
     assert shapely.Polygon(U_SHAPE).buffer(0.05 + 1e-6).covers(union)
@@ -175,10 +175,11 @@ def test_ideal_obstacles_model_every_shape_with_velocities() -> None:
 
 
 def test_wall_obstacles_put_the_border_at_pseudo_distance_zero() -> None:
+    from robotd.bench.world_obstacles import ideal_obstacles
     from robotd.planning.obstacles import min_pseudo_distance
 
     w = world()
-    walls = w.ideal_obstacles()
+    walls = ideal_obstacles(w)  # the twin's primitives as the planner's obstacles
     inside = np.array([[0.5, 5.0], [10.0, 0.5], [19.5, 9.5], [10.0, 5.0], [0.02, 0.02]])
     assert np.all(min_pseudo_distance(inside, walls) > 0.0)
     border = np.array([[0.0, 5.0], [10.0, 0.0], [20.0, 3.0], [5.0, 10.0]])

@@ -17,10 +17,10 @@ def test_first_order_response_without_limits_binding() -> None:
     tau = 0.2
     w = world(physics=quiet(wheel_time_constant=tau, wheel_accel_max=100.0, wheel_torque_max=100.0))
     u = 0.3
-    w.step(0.1, [u, u])
-    assert w.wheel_speeds == pytest.approx([u * (1 - math.exp(-0.1 / tau))] * 2, rel=1e-9)
+    w.step(0.1, [u, u])  # RK4 on the first-order lag: within 1e-6 of the closed form
+    assert w.wheel_speeds == pytest.approx([u * (1 - math.exp(-0.1 / tau))] * 2, rel=1e-6)
     w.step(0.4, [u, u])
-    assert w.wheel_speeds == pytest.approx([u * (1 - math.exp(-0.5 / tau))] * 2, rel=1e-9)
+    assert w.wheel_speeds == pytest.approx([u * (1 - math.exp(-0.5 / tau))] * 2, rel=1e-6)
 
 
 def test_acceleration_limit_caps_the_slope() -> None:
@@ -44,10 +44,10 @@ def test_setpoints_are_clamped_to_the_motor_limit() -> None:
 
 
 def test_straight_and_arc_motion_match_the_kinematics() -> None:
-    p = quiet(wheel_time_constant=1e-4, wheel_accel_max=1e4, wheel_torque_max=1e4)
+    p = quiet(wheel_time_constant=1e-3, wheel_accel_max=1e4, wheel_torque_max=1e4)
     w = world(physics=p)
     w.step(4.0, [0.25, 0.25])
-    lost = 0.5 * 0.25 * 0.01  # the first 10 ms substep averages the jump from 0 to 0.25 m/s
+    lost = 0.25 * 1e-3  # a first-order lag of tau trails the set-point by u tau
     assert w.robot_pose == pytest.approx([3.0 - lost, 5.0, 0.0], abs=1e-6)
     assert w.distance_travelled == pytest.approx(1.0 - lost, abs=1e-6)
     assert w.wheel_angles == pytest.approx([(1.0 - lost) / 0.18] * 2, abs=1e-5)

@@ -129,7 +129,7 @@ def test_u_trap_faces_the_start_with_the_straight_line_into_its_pocket() -> None
 
 
 def test_narrow_passage_is_just_wide_enough() -> None:
-    from robotd.planning.params import RobotParams
+    from robotd.description import RobotParams
 
     sc = load_scenario("narrow_passage")
     r = RobotParams().inflation

@@ -21,8 +21,9 @@ def scenario(obstacles: list[dict[str, Any]] | None = None, **top: Any) -> Scena
 
 
 def quiet(**overrides: float) -> PhysicsParams:
-    """Physics without the random disturbance (deterministic responses to check by hand)."""
-    return PhysicsParams(disturbance_std=0.0, **overrides)
+    """Physics without the random disturbance and the rolling friction (responses to check by hand)."""
+    values = {"disturbance_std": 0.0, "rolling_friction": 0.0, **overrides}
+    return PhysicsParams(**values)
 
 
 def world(obstacles: list[dict[str, Any]] | None = None, physics: PhysicsParams | None = None, **top: Any) -> World:

@@ -54,7 +54,7 @@ def setup(tmp_path: Path, **cfg: Any) -> tuple[UltrasonicTwin, UltrasonicDriver]
     sensors = [s.model_copy(update={"stale_after": 0.3}) for s in paper_layout()]
     twin = UltrasonicTwin(BoxScene((5.0, 2.0, 0.0), (7.0, 5.0)), sensors, rate_hz=25.0, link_dir=tmp_path, seed=7)
     base = UltrasonicConfig(sensors=sensors, reopen_initial=0.02, reopen_max=0.1, **cfg)
-    return twin, UltrasonicDriver(twin.driver_config(base))
+    return twin, UltrasonicDriver(base.with_ports(twin.ports))
 
 
 def test_driver_reads_the_twin_within_a_centimetre(tmp_path: Path) -> None:

@@ -33,7 +33,7 @@ def model():
 
 @pytest.fixture(scope="module")
 def renderer(model):
-    return CameraRenderer(model, RenderParams(), seed=7)
+    return CameraRenderer(model.params, RenderParams(), seed=7)
 
 
 def detect(model, image, pose, **kw):
