@@ -1,4 +1,5 @@
-"""The pinhole camera model against hand-computed projections and its own back-projection."""
+"""The camera model against hand-computed projections (pinhole, k1 = 0) and its own back-projection
+(with the lens distortion too)."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from robotd.perception.camera_model import CameraModel, transform_points_to_worl
 
 
 def level_camera(**kw) -> CameraModel:
-    base = dict(width=320, height=240, x=0.0, y=0.0, z=0.5, pitch_deg=0.0, yaw_deg=0.0)
+    base = dict(width=320, height=240, x=0.0, y=0.0, z=0.5, pitch_deg=0.0, yaw_deg=0.0, k1=0.0)
     base.update(kw)
     return CameraModel(CameraModelParams(**base))
 
@@ -99,7 +100,7 @@ def test_pixels_above_the_horizon_do_not_hit_the_floor():
 
 
 def test_bottom_row_reaches_the_floor_just_ahead():
-    cam = CameraModel()  # default mount: x 0.25 m, z 0.45 m, pitch 20 deg, vfov 90 deg
+    cam = CameraModel(CameraModelParams(k1=0.0))  # default mount: x 0.25 m, z 0.45 m, pitch 20 deg, vfov 90 deg
     xy, hits = cam.ground_points(np.array([[cam.cx, cam.height - 0.5]]))
     assert hits[0]
     assert xy[0, 0] == pytest.approx(0.25 + 0.45 / math.tan(math.radians(65.0)))
@@ -113,3 +114,40 @@ def test_config_rejects_unknown_keys_and_blind_mounts():
         CameraModelParams(pitch_deg=-50.0)
     with pytest.raises(ValidationError):
         CameraModelParams(width=0)
+
+
+def test_distortion_round_trip_and_the_bent_horizon():
+    cam = CameraModel()  # the default lens: k1 = -0.02 (barrel)
+    assert cam.distorted
+    pts = np.array([[1.0, 0.0], [2.0, 1.5], [3.0, -2.5], [0.8, 0.6], [6.0, 0.0]])
+    uv, inside = cam.project(pts)
+    assert inside.all()
+    back, hits = cam.ground_points(uv)
+    assert hits.all()
+    np.testing.assert_allclose(back, pts, atol=1e-6)
+    # barrel distortion pulls an off-axis point towards the image centre
+    pinhole = CameraModel(CameraModelParams(k1=0.0))
+    uv_p, _ = pinhole.project(pts)
+    assert abs(uv[2, 0] - cam.cx) < abs(uv_p[2, 0] - pinhole.cx) - 1.0
+    # every pixel below the (bent) horizon sees the floor
+    rows = np.arange(math.ceil(cam.horizon_row + 1e-6), cam.height)
+    cols = np.arange(cam.width)
+    grid = np.stack(np.meshgrid(cols, rows), axis=-1).reshape(-1, 2).astype(float)
+    _, floor = cam.ground_points(grid, min_depression=1e-9)
+    assert floor.all()
+    _, above = cam.ground_points(np.array([[0.0, cam.horizon_row - 1.0], [cam.cx, cam.horizon_row - 4.0]]), min_depression=0.0)
+    assert not above[1]
+    assert cam.horizon_row > pinhole.horizon_row  # the horizon sags at the image edges
+
+
+def test_points_beyond_the_lens_fold_do_not_project():
+    cam = CameraModel()
+    behind_the_fold = np.array([[0.3, 5.0, 0.45]])  # 86 deg off the optical axis
+    uv, inside = cam.project(behind_the_fold)
+    assert not inside[0] and np.isnan(uv).all()
+
+
+def test_description_rejects_a_lens_that_folds_inside_the_image():
+    with pytest.raises(ValidationError, match="folds over inside the image"):
+        CameraModelParams(k1=-0.1)
+    CameraModelParams(k1=-0.03)  # still invertible over the image

@@ -10,6 +10,7 @@ import numpy as np
 from firmware_sim.camera.renderer import SceneView
 from firmware_sim.camera.twin import CameraTwin, CameraTwinParams
 from hal.camera import CameraConfig, CameraDriver
+from robotd.perception.camera_model import CameraModel
 from robotd.perception.camera_obstacles import CameraObstacleDetector
 from robotd.perception.clustering import fit_circles
 
@@ -34,7 +35,7 @@ def test_obstacle_found_through_the_stream():
             time.sleep(0.02)
         frame = driver.latest()
         assert frame is not None
-        detector = CameraObstacleDetector(twin.model)  # the twin's camera is the robot's camera
+        detector = CameraObstacleDetector(CameraModel(twin.params.camera))  # perception calibrated for the described camera
         det = detector.detect(frame.image, POSE)
         assert det.reason == ""
         centres, radii = fit_circles(det.points, cluster_distance=0.25, max_circle_radius=1.0,
