@@ -17,6 +17,7 @@ from robotd.planning.params import ControllerParams
 from robotd.planning.types import Goal, Observation
 
 from .report import table, write_json
+from .world_obstacles import ideal_obstacles
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -39,7 +40,7 @@ def benchmark(planner: str, steps: int, plans: int, density: float, seed: int) -
     step_ms, qp_ms, replan_ms, n_obstacles = [], [], [], []
     qp_cases = []
     for _ in range(steps):
-        obstacles = world.ideal_obstacles()
+        obstacles = ideal_obstacles(world)
         n_obstacles.append(len(obstacles))
         obs = Observation(world.time, world.robot_pose, world.encoder_speeds(), obstacles, goal)
         u_prev = ctl.u_prev.copy()
@@ -62,7 +63,7 @@ def benchmark(planner: str, steps: int, plans: int, density: float, seed: int) -
         ctl.safety.filter(pose, u_ref, u_prev, local)
         qp_ms.append((time.perf_counter() - t0) * 1e3)
     gp = GlobalPlanner(ctl.global_planner.params, robot)
-    static = world.ideal_obstacles()
+    static = ideal_obstacles(world)
     start = np.array([scenario.start.x, scenario.start.y])
     plan_ms, plan_ok = [], 0
     for k in range(plans):
