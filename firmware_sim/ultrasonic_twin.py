@@ -33,6 +33,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from hal.ultrasonic.frame import FRAME_LENGTH, MAX_DISTANCE_MM, encode_frame
 from robotd.description import UltrasonicMount
+import contextlib
 
 FloatArray = NDArray[np.float64]
 
@@ -83,10 +84,8 @@ class _Line:
 
     def close(self) -> None:
         for fd in (self.master, self.slave):
-            try:
+            with contextlib.suppress(OSError):
                 os.close(fd)
-            except OSError:
-                pass
         if self.link is not None and self.link.is_symlink():
             self.link.unlink()
 
@@ -123,7 +122,7 @@ class UltrasonicTwin:
         self.rate_hz = rate_hz
         self.noise = noise
         self.physical_max_range = physical_max_range
-        self.no_echo_mm = int(round(physical_max_range * 1000.0))
+        self.no_echo_mm = round(physical_max_range * 1000.0)
         self.faults: dict[str, UltrasonicFaults] = {n: UltrasonicFaults() for n in self.names}
         self.counters: Counter[str] = Counter()
         self._rng = np.random.default_rng(seed)
@@ -275,10 +274,8 @@ class UltrasonicTwin:
         task, self._task = self._task, None
         if task is not None:
             task.cancel()
-            try:
+            with contextlib.suppress(asyncio.CancelledError):
                 await task
-            except asyncio.CancelledError:
-                pass
 
     def close(self) -> None:
         """Close every pty (the driver sees the devices vanish). Idempotent."""

@@ -31,7 +31,7 @@ class StreamFault(str, Enum):
 class _Server(ThreadingHTTPServer):
     daemon_threads = True
     allow_reuse_address = True
-    owner: "MjpegServer"
+    owner: MjpegServer
 
 
 class _Handler(BaseHTTPRequestHandler):
@@ -41,7 +41,7 @@ class _Handler(BaseHTTPRequestHandler):
     def log_message(self, format: str, *args: Any) -> None:  # quiet: counters tell the story
         return
 
-    def do_GET(self) -> None:  # noqa: N802 (http.server's naming)
+    def do_GET(self) -> None:
         owner = self.server.owner
         path = self.path.split("?", 1)[0]
         if owner.fault is StreamFault.LOST:
@@ -63,7 +63,7 @@ class _Handler(BaseHTTPRequestHandler):
         else:
             self.send_error(404, f"try {owner.path} or /snapshot.jpg")
 
-    def _stream(self, owner: "MjpegServer") -> None:
+    def _stream(self, owner: MjpegServer) -> None:
         self.request.settimeout(owner.send_timeout)
         self.request.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)  # no Nagle wait on a part's tail
         self.send_response(200)
@@ -90,7 +90,7 @@ class _Handler(BaseHTTPRequestHandler):
                 self.wfile.write(head + frame + b"\r\n")
                 self.wfile.flush()
                 owner.count("parts_sent")
-        except (BrokenPipeError, ConnectionResetError, socket.timeout, OSError):
+        except (TimeoutError, BrokenPipeError, ConnectionResetError, OSError):
             owner.count("streams_dropped_by_client")
 
 

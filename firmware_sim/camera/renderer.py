@@ -230,9 +230,9 @@ class CameraRenderer:
     def _make_texture(self, rng: np.random.Generator) -> NDArray[np.uint8]:
         """The floor's repeating texture: tiles of slightly different brightness, grout, grain."""
         p = self.params
-        n = max(8, int(round(p.texture_period / p.texture_resolution)))
+        n = max(8, round(p.texture_period / p.texture_resolution))
         coords = (np.arange(n) + 0.5) * p.texture_resolution
-        tiles_per_period = max(1, int(round(p.texture_period / p.floor_tile)))
+        tiles_per_period = max(1, round(p.texture_period / p.floor_tile))
         tile_idx = np.minimum((coords / p.floor_tile).astype(int), tiles_per_period - 1)
         tile_shade = rng.normal(0.0, p.floor_tile_contrast, (tiles_per_period, tiles_per_period))
         shade = tile_shade[tile_idx[:, None], tile_idx[None, :]]
@@ -288,8 +288,8 @@ class CameraRenderer:
         y0 = (y % p.texture_period) * scale - 0.5
         map_x = self._lut_x * np.float32(c) - self._lut_y * np.float32(s) + np.float32(x0)
         map_y = self._lut_x * np.float32(s) + self._lut_y * np.float32(c) + np.float32(y0)
-        floor = cv2.remap(self._texture, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
-        floor = floor.astype(np.float32)
+        sampled = cv2.remap(self._texture, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+        floor: NDArray[np.float32] = np.asarray(sampled, dtype=np.float32)
         np.copyto(floor, self._sky, where=self._sky_mask)
         return floor
 
@@ -385,7 +385,7 @@ class CameraRenderer:
             roi += canvas_f
         cam = self.camera
         if cam.map_x is not None and cam.map_y is not None:
-            image = cv2.remap(image, cam.map_x, cam.map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            image = np.asarray(cv2.remap(image, cam.map_x, cam.map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE), dtype=np.float32)
         if noise and p.noise_sigma > 0:
             grain = self.rng.standard_normal(image.shape, dtype=np.float32)
             grain *= np.float32(p.noise_sigma)
@@ -514,6 +514,6 @@ class CameraRenderer:
             u_hi, v_hi = boxes[:, 2].max(), boxes[:, 3].max()
         if self.stats.faces_drawn == 0:
             return canvas, coverage, (0, 0), (0, 0)
-        rows = (max(0, int(math.floor(v_lo))), min(m.height, int(math.ceil(v_hi)) + 1))
-        cols = (max(0, int(math.floor(u_lo))), min(m.width, int(math.ceil(u_hi)) + 1))
+        rows = (max(0, math.floor(v_lo)), min(m.height, math.ceil(v_hi) + 1))
+        cols = (max(0, math.floor(u_lo)), min(m.width, math.ceil(u_hi) + 1))
         return canvas, coverage, rows, cols

@@ -171,7 +171,7 @@ def parse_fault(text: str) -> FaultSpec:
     if colon and not target.strip():
         raise FaultError(f"fault {raw!r}: empty target after ':'")
     try:
-        return FaultSpec(kind=kind, target=target.strip(), value=value.strip() if eq else None, start=start, end=end)  # type: ignore[arg-type]
+        return FaultSpec(kind=kind, target=target.strip(), value=value.strip() if eq else None, start=start, end=end)
     except ValidationError as exc:
         reasons = "; ".join(str(e["msg"]).removeprefix("Value error, ") for e in exc.errors())
         raise FaultError(f"fault {raw!r}: {reasons}") from None

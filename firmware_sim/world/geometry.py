@@ -89,20 +89,20 @@ class Shape:
         object.__setattr__(self, "bounding_radius", max(r, self.radius))
 
     @staticmethod
-    def circle(radius: float) -> "Shape":
+    def circle(radius: float) -> Shape:
         s = np.linspace(0.0, 2.0 * np.pi, CIRCLE_OUTLINE_VERTICES, endpoint=False)
         outline = radius * np.stack([np.cos(s), np.sin(s)], axis=1)
         return Shape("circle", outline, radius=float(radius))
 
     @staticmethod
-    def superquadric(semi_axes: ArrayLike, exponents: ArrayLike, yaw: float = 0.0) -> "Shape":
+    def superquadric(semi_axes: ArrayLike, exponents: ArrayLike, yaw: float = 0.0) -> Shape:
         h = tuple(float(a) for a in np.asarray(semi_axes, dtype=float))
         e = tuple(float(a) for a in np.asarray(exponents, dtype=float))
         outline = superquadric_outline(h, e, yaw)
         return Shape("superquadric", outline, semi_axes=h, exponents=e, yaw=float(yaw))  # type: ignore[arg-type]
 
     @staticmethod
-    def polygon(local_vertices: ArrayLike) -> "Shape":
+    def polygon(local_vertices: ArrayLike) -> Shape:
         v = np.asarray(local_vertices, dtype=float)
         ring = shapely.LinearRing(v)
         if not ring.is_ccw:

@@ -71,7 +71,7 @@ def random_field(
     for attempt in range(MAX_ATTEMPTS):
         obstacles: list[dict[str, Any]] = []
         shapes: list[shapely.Polygon] = []
-        target = None if density is None else int(round(density * area / 100.0))
+        target = None if density is None else round(density * area / 100.0)
         for _ in range(10_000):
             if target is not None and len(obstacles) >= target:
                 break

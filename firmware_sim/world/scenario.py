@@ -13,7 +13,7 @@ import math
 import tomllib
 from importlib import resources
 from pathlib import Path
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, Literal
 
 import shapely
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
@@ -69,7 +69,7 @@ class _ObstacleBase(_Model):
     height: Annotated[Number, Field(gt=0)] = 0.5
 
     @model_validator(mode="after")
-    def _check_bounce(self) -> "_ObstacleBase":
+    def _check_bounce(self) -> _ObstacleBase:
         if self.bounce is not None:
             (x0, y0), (x1, y1) = self.bounce
             if x1 < x0 or y1 < y0:
@@ -133,7 +133,7 @@ class PolygonSpec(_ObstacleBase):
         return (c.x, c.y)
 
 
-ObstacleSpec = Annotated[Union[CircleSpec, SuperquadricSpec, PolygonSpec], Field(discriminator="shape")]
+ObstacleSpec = Annotated[CircleSpec | SuperquadricSpec | PolygonSpec, Field(discriminator="shape")]
 
 
 class Scenario(_Model):
@@ -152,7 +152,7 @@ class Scenario(_Model):
     truth: TruthOverride = TruthOverride()
 
     @model_validator(mode="after")
-    def _inside(self) -> "Scenario":
+    def _inside(self) -> Scenario:
         for label, (x, y) in (("start", (self.start.x, self.start.y)), ("goal", (self.goal.x, self.goal.y))):
             if not (0.0 < x < self.world.width and 0.0 < y < self.world.height):
                 raise ValueError(

@@ -41,7 +41,7 @@ def render(renderer, outlines, heights, pose=(0.0, 0.0, 0.0), bounds=None, colou
 
 
 def colour_at(img, uv):
-    u, v = int(round(uv[0])), int(round(uv[1]))
+    u, v = round(uv[0]), round(uv[1])
     return img[v, u].astype(float)
 
 
@@ -55,7 +55,7 @@ def test_obstacle_appears_where_the_model_projects_it(renderer):
     img = render(renderer, [ob], [0.8], colours=[RED])
     # the front face's corners and centre projected with the same model
     corners = np.array([[3.0, -0.3, 0.0], [3.0, 0.3, 0.0], [3.0, 0.3, 0.8], [3.0, -0.3, 0.8]])
-    uv, inside = m.project(corners)
+    _uv, inside = m.project(corners)
     assert inside.all()
     centre_uv, _ = m.project(np.array([[3.0, 0.0, 0.4]]))
     assert close_to(colour_at(img, centre_uv[0]), RED, tol=60)
@@ -67,7 +67,7 @@ def test_obstacle_appears_where_the_model_projects_it(renderer):
     for p in (below[0], left[0], right[0]):
         assert close_to(colour_at(img, p), floor, tol=40)
     # the face's bottom edge row, column by column, matches the projection to a fraction of a pixel
-    u_mid = int(round(centre_uv[0, 0]))
+    u_mid = round(centre_uv[0, 0])
     col = img[:, u_mid].astype(float)
     red_rows = np.flatnonzero(np.abs(col - np.asarray(RED, float)).max(axis=1) < 60)
     bottom_uv, _ = m.project(np.array([[3.0, 0.0, 0.0]]))

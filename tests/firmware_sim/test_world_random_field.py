@@ -32,8 +32,9 @@ def test_fields_are_solvable_and_keep_start_and_goal_clear() -> None:
 
 def test_coverage_fraction() -> None:
     sc = random_field(1, coverage=0.08)
-    from firmware_sim.world.geometry import superquadric_outline
     import numpy as np
+
+    from firmware_sim.world.geometry import superquadric_outline
 
     shapes = []
     for ob in sc.obstacles:
