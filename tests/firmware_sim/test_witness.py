@@ -141,3 +141,53 @@ def test_the_rig_simulates_the_robot_its_overrides_describe() -> None:
     assert rig.config.description == RobotDescription()
     plain = SimRig(scenario(), SimRigConfig(physics=quiet()))
     assert plain.robot == RobotTruth.from_description(RobotDescription())
+
+
+def _odometry_drift_over_can(truth: TruthOverride) -> tuple[float, float]:
+    """The daemon's real path: hal's ODrive driver on a virtual CAN bus to the rig's ODrive twin,
+    robotd's odometry on the driver's wheel angles; 3 s straight at 0.3 m/s. Returns (odometry
+    distance, true distance) [m]."""
+    import asyncio
+    import uuid
+
+    from firmware_sim.rig import SimRig, SimRigConfig
+    from hal.motors import MotorsConfig, create_motor_driver
+
+    motors = MotorsConfig(interface="virtual", channel=f"witness-{uuid.uuid4()}")
+    config = SimRigConfig(motors=motors, truth=truth, camera_enabled=False, physics=quiet())
+    with SimRig(scenario(), config) as rig:
+
+        async def body() -> tuple[float, float]:
+            driver = create_motor_driver(motors)
+            await driver.configure()
+            await driver.activate()
+            try:
+                await asyncio.sleep(0.1)
+                s0, t0 = driver.state(), rig.truth()
+                assert s0.left.position is not None and s0.right.position is not None
+                odo = Odometry(motors.transmission.wheel_radius, DESCRIBED.body.half_track, t0.pose)
+                odo.update(s0.left.position, s0.right.position)
+                for _ in range(60):
+                    driver.command(0.3, 0.3)
+                    await asyncio.sleep(0.05)
+                    s = driver.state()
+                    odo.update(s.left.position, s.right.position)
+                for _ in range(20):  # stop, so the last encoder estimates and the truth agree in time
+                    driver.command(0.0, 0.0)
+                    await asyncio.sleep(0.05)
+                s = driver.state()
+                odo.update(s.left.position, s.right.position)
+                t1 = rig.truth()
+                return odo.distance, float(np.hypot(t1.pose[0] - t0.pose[0], t1.pose[1] - t0.pose[1]))
+            finally:
+                await driver.shutdown()
+
+        return asyncio.run(asyncio.wait_for(body(), timeout=30.0))
+
+
+def test_the_wheel_radius_error_shows_through_the_real_can_path() -> None:
+    odo, true = _odometry_drift_over_can(TruthOverride(wheel_radius_scale=1.02))
+    assert true > 0.6
+    assert odo == pytest.approx(true / 1.02, rel=0.005)  # 2 % short, whatever the timing
+    odo_ok, true_ok = _odometry_drift_over_can(TruthOverride())
+    assert odo_ok == pytest.approx(true_ok, rel=0.005)
