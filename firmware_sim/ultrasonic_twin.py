@@ -3,7 +3,7 @@
 Each sensor is a pseudo-terminal (`pty.openpty`); the driver opens the slave path (or, with
 `link_dir`, a stable symlink to it, like a udev /dev/serial/by-id link) exactly as it would open
 a USB serial adapter. Every emission writes one frame per sensor: the nearest hit of several rays
-spread over the beam cone (mount poses from the same `UltrasonicSensorConfig` the driver uses),
+spread over the beam cone (mount poses and cones of the robot description's `UltrasonicMount`s),
 plus uniform noise of +-noise metres, rounded to millimetres. Nothing hit within the sensor's
 physical range gives `no_echo_mm` (a value beyond any configured max_range).
 
@@ -31,8 +31,9 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
-from hal.ultrasonic.config import UltrasonicConfig, UltrasonicSensorConfig
 from hal.ultrasonic.frame import FRAME_LENGTH, MAX_DISTANCE_MM, encode_frame
+from robotd.description import UltrasonicMount
+import contextlib
 
 FloatArray = NDArray[np.float64]
 
@@ -83,10 +84,8 @@ class _Line:
 
     def close(self) -> None:
         for fd in (self.master, self.slave):
-            try:
+            with contextlib.suppress(OSError):
                 os.close(fd)
-            except OSError:
-                pass
         if self.link is not None and self.link.is_symlink():
             self.link.unlink()
 
@@ -94,8 +93,8 @@ class _Line:
 class UltrasonicTwin:
     """The four (or any number of) sensors of the robot as ptys streaming A02YYUW frames.
 
-    world: the simulated world (see RaycastWorld). sensors: the driver's sensor configs (ports are
-    ignored; the twin's are in `ports`). rate_hz: frames per second per sensor when `run()` drives
+    world: the simulated world (see RaycastWorld). sensors: the sensors' mounts and cones (a driver's
+    sensor configs do: their ports are ignored; the twin's are in `ports`). rate_hz: frames per second per sensor when `run()` drives
     it. noise: half-width of the uniform range noise [m]. rays_per_beam: rays over the cone.
     physical_max_range: farthest echo the sensor reports [m]. link_dir: if given, each sensor is
     also reachable as the symlink link_dir/<name>, which survives unplug/replug. open_ptys: False
@@ -105,7 +104,7 @@ class UltrasonicTwin:
     def __init__(
         self,
         world: RaycastWorld,
-        sensors: Sequence[UltrasonicSensorConfig],
+        sensors: Sequence[UltrasonicMount],
         *,
         rate_hz: float = 10.0,
         noise: float = 0.01,
@@ -123,7 +122,7 @@ class UltrasonicTwin:
         self.rate_hz = rate_hz
         self.noise = noise
         self.physical_max_range = physical_max_range
-        self.no_echo_mm = int(round(physical_max_range * 1000.0))
+        self.no_echo_mm = round(physical_max_range * 1000.0)
         self.faults: dict[str, UltrasonicFaults] = {n: UltrasonicFaults() for n in self.names}
         self.counters: Counter[str] = Counter()
         self._rng = np.random.default_rng(seed)
@@ -149,11 +148,6 @@ class UltrasonicTwin:
     def ports(self) -> dict[str, str]:
         """Sensor name -> path the driver opens (the symlink with link_dir, else the pty slave)."""
         return {n: line.path for n, line in self._lines.items() if line is not None}
-
-    def driver_config(self, base: UltrasonicConfig | None = None) -> UltrasonicConfig:
-        """An UltrasonicConfig with these sensors pointed at the twin's ports."""
-        cfg = base if base is not None else UltrasonicConfig(sensors=self.sensors)
-        return cfg.with_ports(self.ports)
 
     def unplug(self, name: str) -> None:
         """Close the sensor's pty, as if its USB adapter was pulled: the driver's reads fail."""
@@ -280,10 +274,8 @@ class UltrasonicTwin:
         task, self._task = self._task, None
         if task is not None:
             task.cancel()
-            try:
+            with contextlib.suppress(asyncio.CancelledError):
                 await task
-            except asyncio.CancelledError:
-                pass
 
     def close(self) -> None:
         """Close every pty (the driver sees the devices vanish). Idempotent."""

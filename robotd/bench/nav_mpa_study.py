@@ -21,8 +21,11 @@ from typing import Any, Sequence
 import numpy as np
 
 from firmware_sim.world import Scenario, World
+from robotd.description import RobotParams
 from robotd.planning.global_planner import GlobalPlanner
-from robotd.planning.params import GlobalPlannerParams, RobotParams
+from robotd.planning.params import GlobalPlannerParams
+
+from .world_obstacles import ideal_obstacles
 
 CONVERGED_WITHIN = 0.01  # relative to the final best fitness
 
@@ -55,7 +58,7 @@ def plan_once(scenario: Scenario, variant: str, seed: int, iterations: int | Non
     start = np.array([scenario.start.x, scenario.start.y])
     goal = np.array([scenario.goal.x, scenario.goal.y])
     t0 = time.perf_counter()
-    plan = planner.plan(start, goal, world.ideal_obstacles(), bounds, np.random.default_rng(seed), warm_start=None)
+    plan = planner.plan(start, goal, ideal_obstacles(world), bounds, np.random.default_rng(seed), warm_start=None)
     return {
         "scenario": scenario.name,
         "variant": variant,

@@ -113,8 +113,8 @@ class SimHost:
         rig_cfg = SimRigConfig(
             motors=config.motors,
             ultrasonic=config.ultrasonic,
-            camera=config.camera.driver_config(),
             camera_model=config.camera.model,
+            robot=config.planning.robot,
             can_interface="virtual",
             can_channel=can_channel,
             tick_period=sim.tick_period,
@@ -127,6 +127,7 @@ class SimHost:
         except Exception as exc:
             raise SimHostError(f"cannot build the simulated robot: {exc}") from exc
         self.scenario_name = sim.scenario
+        self._config = config
 
     @property
     def rig(self) -> SimRig:
@@ -139,12 +140,16 @@ class SimHost:
             self._rig.start()
         except Exception as exc:
             raise SimHostError(f"cannot start the simulated robot: {exc}") from exc
-        d = self._rig.driver_configs()
-        interface, channel = self._rig.can_bus
-        ports = ", ".join(f"{n}={p}" for n, p in self._rig.ultrasonic_ports.items())
-        text = (f"scenario {self.scenario_name}; motors on {interface}:{channel}, ultrasonic on {ports},"
-                f" camera {d.camera.source if d.camera is not None else 'off'}")
-        return SimDrivers(motors=d.motors, ultrasonic=d.ultrasonic, camera=d.camera, description=text)
+        ends = self._rig.endpoints()
+        cfg = self._config
+        motors = cfg.motors.model_copy(update={"interface": ends.can_interface, "channel": ends.can_channel})
+        ultrasonic = cfg.ultrasonic.with_ports(ends.ultrasonic_ports)
+        camera = (None if ends.camera_url is None
+                  else cfg.camera.driver_config(ends.camera_url).model_copy(update={"backend": "ffmpeg"}))
+        ports = ", ".join(f"{n}={p}" for n, p in ends.ultrasonic_ports.items())
+        text = (f"scenario {self.scenario_name}; motors on {ends.can_interface}:{ends.can_channel},"
+                f" ultrasonic on {ports}, camera {ends.camera_url or 'off'}")
+        return SimDrivers(motors=motors, ultrasonic=ultrasonic, camera=camera, description=text)
 
     def truth(self) -> TruthVerdict:
         """The twin's ground truth now (thread-safe)."""
