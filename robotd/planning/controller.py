@@ -19,8 +19,9 @@ from . import path as pathlib
 from .global_planner import GlobalPlan, GlobalPlanner
 from .kinematics import twist_to_wheels, wheels_to_twist, wrap_angle
 from .local_planner import LocalPlanner, PathTarget
-from .obstacles import FloatArray, ObstacleSet, min_pseudo_distance, near
+from .obstacles import FloatArray, ObstacleSet, near
 from .params import ControllerParams
+from .path_blocked import BlockedCheck
 from .plan_runner import InlineRunner, PlanRequest, PlanRunner
 from .safety_filter import SafetyFilter, brake
 from .types import Command, Diagnostics, Goal, Observation
@@ -42,6 +43,7 @@ class Controller:
         self.safety = SafetyFilter(p.safety, p.robot, p.control_period)
         self.rng = np.random.default_rng(p.seed)
         self.bounds = ((p.workspace[0], p.workspace[1]), (p.workspace[2], p.workspace[3]))
+        self._blocked = BlockedCheck(p.robot.inflation)
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -52,6 +54,8 @@ class Controller:
         self.plan: GlobalPlan | None = None
         self._path = np.zeros((0, 2))
         self._s_path = np.zeros(0)
+        self._index = pathlib.PathIndex.build(np.zeros((2, 2)))
+        self._blocked.reset()
         self.s_robot = 0.0
         self._last_request_t = -math.inf
         self._plan_invalid = False
@@ -132,6 +136,8 @@ class Controller:
         self.plan = None
         self._path = np.zeros((0, 2))
         self._s_path = np.zeros(0)
+        self._index = pathlib.PathIndex.build(np.zeros((2, 2)))
+        self._blocked.reset()
         self.s_robot = 0.0
         self._last_request_t = -math.inf
         self.failures = 0
@@ -157,7 +163,7 @@ class Controller:
         k, width = p.local.track_gain, p.local.track_saturation
         if k <= 0 or len(self._path) < 2 or v <= 0.05:
             return omega
-        proj = pathlib.project(pose[:2], self._path, self._s_path)
+        proj = self._index.project(pose[:2])
         if float(proj.distance) > 2 * width:
             return omega  # far off (avoiding something): leave it to the planner
         a = pathlib.point_at(self._path, float(proj.s), self._s_path)
@@ -197,7 +203,7 @@ class Controller:
             diag.replan_ms = result.plan.wall_s * 1e3
             diag.extra["mpa_history"] = list(result.plan.history)
             if result.request.goal_id == self._goal_id:
-                self._adopt(result.plan, pose, result.request.reason)
+                diag.adopted_plan = self._adopt(result.plan, pose, result.request.reason)
 
         static = _static(obs.obstacles, p.moving_speed)
         reason = self._replan_reason(obs.t, pose, static)
@@ -215,14 +221,18 @@ class Controller:
                 runs=gp.first_plan_runs if self.plan is None else 1,
             )
             self._last_request_t = obs.t
-            if self.runner.submit(self.global_planner, request):
+            t_submit = time.perf_counter()
+            submitted = self.runner.submit(self.global_planner, request)
+            if isinstance(self.runner, InlineRunner):
+                diag.inline_plan_ms = (time.perf_counter() - t_submit) * 1e3
+            if submitted:
                 diag.extra["replan_reason"] = reason
                 result = self.runner.poll() if isinstance(self.runner, InlineRunner) else None
                 if result is not None:
                     diag.replanned = True
                     diag.replan_ms = result.plan.wall_s * 1e3
                     diag.extra["mpa_history"] = list(result.plan.history)
-                    self._adopt(result.plan, pose, reason)
+                    diag.adopted_plan = self._adopt(result.plan, pose, reason)
         diag.global_path = self._path
 
     def _replan_reason(self, t: float, pose: FloatArray, static: ObstacleSet) -> str:
@@ -234,7 +244,7 @@ class Controller:
         if self._plan_invalid or not self._remaining_path_free(static):
             self._plan_invalid = True
             return "obstacles block the path"
-        proj = pathlib.project(pose[:2], self._path, self._s_path)
+        proj = self._index.project(pose[:2])
         if float(proj.distance) > gp.replan_deviation:
             return "robot strayed from the path"
         if t - self._last_request_t >= gp.replan_period:
@@ -244,30 +254,32 @@ class Controller:
     def _remaining_path_free(self, static: ObstacleSet) -> bool:
         if len(static) == 0:
             return True
-        ahead = self._path[self._s_path >= self.s_robot + 0.3]
-        if len(ahead) == 0:
-            return True
-        exact = static.inflated(self.params.robot.inflation)
-        return bool(min_pseudo_distance(ahead, exact).min() >= 0.0)
+        ahead = self._path[int(np.searchsorted(self._s_path, self.s_robot + 0.3)) :]
+        return self._blocked.path_free(ahead, static)
 
-    def _adopt(self, plan: GlobalPlan, pose: FloatArray, reason: str = "") -> None:
+    def _adopt(self, plan: GlobalPlan, pose: FloatArray, reason: str = "") -> bool:
+        """Take the plan if it is collision-free (and, for a periodic re-plan, worth the change);
+        True if it became the path followed."""
         if plan.collision_free and reason == "periodic improvement" and self.plan is not None and not self._plan_invalid:
             remaining = float(self._s_path[-1]) - self.s_robot
             if plan.length > remaining - self.params.global_planner.improvement:
-                return  # not worth a change of path
+                return False  # not worth a change of path
         if plan.collision_free:
             self.plan = plan
             self._path = pathlib.resample(plan.path, _PATH_SPACING)
             self._s_path = pathlib.arc_length(self._path)
-            self.s_robot = float(pathlib.project(pose[:2], self._path, self._s_path).s)
+            self._index = pathlib.PathIndex.build(self._path, self._s_path)
+            self._blocked.reset()
+            self.s_robot = float(self._index.project(pose[:2]).s)
             self._plan_invalid = False
             self.failures = 0
-            return
+            return True
         if plan.reason.startswith("goal outside"):
             self.unreachable_reason = plan.reason
-            return
+            return False
         # a goal inside an obstacle may be a passing obstacle or a false detection: retried like any failure
         self._register_failure(plan.reason)
+        return False
 
     def _register_failure(self, reason: str) -> None:
         gp = self.params.global_planner
@@ -284,20 +296,22 @@ class Controller:
         p = self.params
         s = self._s_path
         # progress: project onto the part of the path near the last progress only
-        window = (s >= self.s_robot - 1.0) & (s <= self.s_robot + 2.0)
-        idx = np.flatnonzero(window)
-        if len(idx) >= 2:
-            sub = slice(idx[0], idx[-1] + 1)
-            self.s_robot = float(pathlib.project(pose[:2], self._path[sub], s[sub]).s)
+        i0, i1 = np.searchsorted(s, [self.s_robot - 1.0, self.s_robot + 2.0], side="left")
+        i1 = min(int(i1) + 1, len(s))
+        if i1 - i0 >= 2:
+            self.s_robot = float(self._index.window(int(i0), i1).project(pose[:2]).s)
         ahead = p.robot.v_max * p.dwa.horizon + p.local.lookahead + 1.0
-        keep = (s >= self.s_robot - 0.5) & (s <= self.s_robot + ahead)
-        idx = np.flatnonzero(keep)
-        sub = slice(idx[0], max(idx[-1] + 1, idx[0] + 2)) if len(idx) else slice(len(s) - 2, len(s))
-        return PathTarget(self._path[sub], s[sub], self.s_robot, self.goal.xy, dist_goal)
+        j0, j1 = np.searchsorted(s, [self.s_robot - 0.5, self.s_robot + ahead], side="left")
+        j1 = min(int(j1) + 1, len(s))
+        if j0 >= len(s) - 1:
+            j0 = len(s) - 2
+        index = self._index.window(int(j0), max(j1, int(j0) + 2))
+        return PathTarget(index.points, index.s, self.s_robot, self.goal.xy, dist_goal, index)
 
     def _straight_target(self, pose: FloatArray, dist_goal: float) -> PathTarget:
         line = np.stack([pose[:2], self.goal.xy])
-        return PathTarget(line, np.array([0.0, dist_goal]), 0.0, self.goal.xy, dist_goal)
+        s = np.array([0.0, dist_goal])
+        return PathTarget(line, s, 0.0, self.goal.xy, dist_goal, pathlib.PathIndex.build(line, s))
 
     # ------------------------------------------------------------------ output
     def _filtered(self, pose: FloatArray, u_ref: FloatArray, obstacles: ObstacleSet, diag: Diagnostics) -> FloatArray:
@@ -329,8 +343,9 @@ class Controller:
             status = "braking"
         if not len(diag.global_path):
             diag.global_path = self._path
-        # the step's own time: a global plan computed inline is reported apart as replan_ms
-        diag.step_ms = max(0.0, (time.perf_counter() - t0) * 1e3 - diag.replan_ms)
+        # the step's own time: a global plan computed inline is reported apart (inline_plan_ms,
+        # replan_ms); a plan computed by the worker costs this step nothing but its adoption, which counts
+        diag.step_ms = max(0.0, (time.perf_counter() - t0) * 1e3 - diag.inline_plan_ms)
         return Command(wheel_speeds=u, v=v, omega=w, status=status, diagnostics=diag)
 
 

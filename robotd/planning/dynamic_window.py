@@ -113,15 +113,18 @@ def evaluate_rollouts(
     obstacles: ObstacleSet,
     robot: RobotParams,
     dwa: DWAParams,
+    brake_check: bool = True,
 ) -> RolloutEvaluation:
     """Roll out controls ((C, 2) or (C, S, 2) sequences of (v, ω)) from pose and judge them.
 
     obstacles: already inflated by the robot's circle radius + safety margin, velocities in m/s.
+    brake_check: False skips eq 10's braking rollouts: a candidate whose held rollout collides is
+    then inadmissible (stricter, cheaper; the local refinement uses it).
     """
     pose = np.asarray(pose, dtype=float)
     u = np.asarray(controls, dtype=float)
     u3 = u[:, None, :] if u.ndim == 2 else u
-    steps = max(1, int(round(dwa.horizon / dwa.rollout_dt)))
+    steps = max(1, round(dwa.horizon / dwa.rollout_dt))
     poses = rollout(pose, u3, dwa.rollout_dt, steps)
     times = dwa.rollout_dt * np.arange(1, steps + 1)
     offsets = np.asarray(robot.circle_offsets)
@@ -138,7 +141,7 @@ def evaluate_rollouts(
     # admissible if holding it for one window and then braking at the limits stays clear.
     admissible = first == steps
     hits = np.flatnonzero(~admissible)
-    if len(hits):
+    if len(hits) and brake_check:
         brake_poses = rollout(pose, braking_profile(u3[hits, 0, :], robot, dwa, steps), dwa.rollout_dt, steps, hold=1)
         safe = _first_hit(_body_h(brake_poses, offsets, obstacles, times), floor) == steps
         admissible[hits] = safe & _stays_clear(brake_poses[:, -1], offsets, obstacles, dwa, floor)

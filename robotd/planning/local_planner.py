@@ -11,10 +11,16 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike
 
 from . import path as pathlib
-from .dynamic_window import RolloutEvaluation, Window, dynamic_window, evaluate_rollouts, sample_window, within_wheel_limits
+from .dynamic_window import (
+    RolloutEvaluation,
+    Window,
+    dynamic_window,
+    evaluate_rollouts,
+    sample_window,
+    within_wheel_limits,
+)
 from .kinematics import wrap_angle
 from .mpa import minimize
 from .obstacles import FloatArray, ObstacleSet, near
@@ -36,6 +42,7 @@ class PathTarget:
     s_robot: float
     goal: FloatArray
     goal_distance: float
+    index: pathlib.PathIndex | None = None  # the same piece of path with its segments precomputed
 
 
 @dataclass
@@ -70,6 +77,7 @@ class LocalPlanner:
         self.local = local
         self.classic = classic
         self.variant = "original" if planner == "dwa-mpa" else "improved"
+        self._warm: FloatArray | None = None  # last refined (v, ω), a seed of the next refinement
 
     def plan(
         self,
@@ -88,6 +96,10 @@ class LocalPlanner:
         candidates = sample_window(window, robot, dwa, v_c, omega_c)
         if len(candidates) == 0:  # wheel limits exclude the whole window: take its slowest corner
             candidates = np.array([[window.v_lo, float(np.clip(0.0, window.w_lo, window.w_hi))]])
+        warm = self._warm
+        if warm is not None and window.contains(*warm) and within_wheel_limits(*warm, robot):
+            candidates = np.vstack([candidates, warm])  # last cycle's refined command (warm start)
+        self._warm = None
         ev = evaluate_rollouts(pose, candidates, local_obs, robot, dwa)
         if self.planner == "classic-dwa":
             scores = self._score_classic(ev, target.goal)
@@ -104,6 +116,8 @@ class LocalPlanner:
         refined = False
         if self.planner != "classic-dwa" and self.local.refine:
             v, w, score, traj, refined = self._refine(pose, window, local_obs, target, prev, candidates, scores, rng, (v, w, score, traj))
+            if refined:
+                self._warm = np.array([v, w])
         return LocalPlan(v, w, score, traj, len(candidates), int(ev.admissible.sum()), refined)
 
     def admissible(self, pose: FloatArray, v: float, omega: float, obstacles: ObstacleSet) -> bool:
@@ -125,7 +139,8 @@ class LocalPlanner:
         u = ev.controls if ev.controls.ndim == 2 else ev.controls[:, 0, :]
         v, w = u[:, 0], u[:, 1]
         xy = ev.poses[..., :2]
-        proj = pathlib.project(xy, target.path, target.s)
+        index = target.index if target.index is not None else pathlib.PathIndex.build(target.path, target.s)
+        proj = index.project(xy)
         # distance to the path, weighted towards the near future
         decay = np.exp(-ev.times / 0.8)
         path_dist = (proj.distance * decay).sum(axis=1) / decay.sum()
@@ -170,6 +185,10 @@ class LocalPlanner:
 
     # ------------------------------------------------------------------ MPA refinement
     def _refine(self, pose, window, obstacles, target, prev, candidates, scores, rng, incumbent):
+        """MPA over the window's continuous interior (lean: one vectorised evaluation of the whole
+        population per iteration). The initial population is the best grid candidates (the warm
+        start, last cycle's refined command, among them) with the scores the grid evaluation
+        already gave them, so the refinement costs `iterations` evaluations and nothing more."""
         lp, robot, dwa = self.local, self.robot, self.dwa
         seg = lp.segments
         lower = np.tile(window.lower, seg)
@@ -182,30 +201,39 @@ class LocalPlanner:
             upper[2::2] = np.minimum(upper[2::2], window.v_hi + robot.accel_max * later)
         if np.all(upper - lower < 1e-9):
             return (*incumbent, False)
+        best: dict = {"score": incumbent[2], "poses": None}
 
         def cost(x: FloatArray) -> FloatArray:
             u = x.reshape(-1, seg, 2)
             ok = within_wheel_limits(u[..., 0], u[..., 1], robot).all(axis=1)
-            ev = evaluate_rollouts(pose, u if seg > 1 else u[:, 0, :], obstacles, robot, dwa)
-            s = self._score_paper(ev, target, prev, window)
-            return np.where(ok & np.isfinite(s), -s, _INADMISSIBLE_COST)
+            # a held rollout that collides is rejected outright (no braking test: conservative)
+            ev = evaluate_rollouts(pose, u if seg > 1 else u[:, 0, :], obstacles, robot, dwa, brake_check=False)
+            sc = np.where(ok, self._score_paper(ev, target, prev, window), -np.inf)
+            i = int(np.argmax(sc))
+            if sc[i] > best["score"]:
+                best["score"], best["poses"] = float(sc[i]), ev.poses[i]
+            return np.where(np.isfinite(sc), -sc, _INADMISSIBLE_COST)
 
-        order = np.argsort(-scores)[: max(1, lp.mpa.population // 2)]
+        n = lp.mpa.population
+        order = np.argsort(-scores, kind="stable")[:n]
+        order = np.resize(order, n)  # fewer candidates than the population: repeat the best ones
         seeds = np.tile(candidates[order], (1, seg))
+        f0 = np.where(np.isfinite(scores[order]), -scores[order], _INADMISSIBLE_COST)
         res = minimize(
             cost,
             lower,
             upper,
-            population=lp.mpa.population,
+            population=n,
             iterations=lp.mpa.iterations,
             variant=self.variant,
             fads=lp.mpa.fads,
             p=lp.mpa.p,
             rng=rng,
             initial=seeds,
+            initial_fitness=f0,
+            lean=lp.lean,
         )
-        if res.best_f >= _INADMISSIBLE_COST or -res.best_f <= incumbent[2]:
+        if res.best_f >= _INADMISSIBLE_COST or -res.best_f <= incumbent[2] or best["poses"] is None:
             return (*incumbent, False)
         u = res.best_x.reshape(seg, 2)
-        ev = evaluate_rollouts(pose, u[None] if seg > 1 else u[:1], obstacles, robot, dwa)
-        return float(u[0, 0]), float(u[0, 1]), float(-res.best_f), ev.poses[0], True
+        return float(u[0, 0]), float(u[0, 1]), float(-res.best_f), best["poses"], True

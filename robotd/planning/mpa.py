@@ -39,8 +39,9 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable, Literal
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -91,6 +92,8 @@ def minimize(
     initial: ArrayLike | None = None,
     time_budget: float | None = None,
     target: float | None = None,
+    initial_fitness: ArrayLike | None = None,
+    lean: bool = False,
 ) -> MPAResult:
     """Minimise `fitness` over the box [lower, upper].
 
@@ -98,6 +101,13 @@ def minimize(
     treated as +inf). initial: optional (M, D) rows placed first in the initial population (warm
     start); the rest is uniform in the box (eq 16). time_budget [s]: stop after the iteration in which
     it is exceeded (anytime use). target: stop as soon as the best fitness is <= target.
+
+    initial_fitness: the fitness of a complete initial population (N rows given in `initial`),
+    already known to the caller: the first evaluation is skipped. lean: one population evaluation
+    per iteration instead of two (the FADs step of eq 20 is applied to the phase update before the
+    single evaluation; with the improved variant, eq 22 takes the place of eq 17 every other
+    iteration of the first third), for callers that pay a fixed cost per evaluation call (the local
+    refinement inside a control step).
     """
     if variant not in ("original", "improved"):
         raise ValueError(f"variant must be 'original' or 'improved', got {variant!r}")
@@ -149,8 +159,26 @@ def minimize(
         prey_old, fit_old = x, f
         return x, f
 
+    if initial_fitness is not None:
+        f0 = np.asarray(initial_fitness, dtype=float).reshape(-1)
+        if f0.shape != (n,) or prey.shape[0] != n or initial is None or np.atleast_2d(initial).shape[0] < n:
+            raise ValueError("initial_fitness needs a complete initial population of `population` rows")
+        f0 = np.where(np.isfinite(f0), f0, np.inf)
+        i0 = int(np.argmin(f0))
+        best_f, best_x = float(f0[i0]), prey[i0].copy()
+        prey_old, fit_old = prey, f0
+    if lean:
+        return _minimize_lean(
+            detect_and_remember, lambda: (best_x, best_f), prey, fit_old, lb, ub, n, dim, iterations, variant, fads, p,
+            rng, first_half, history, t_start, time_budget, target, lambda: evaluations,
+        )
+
+    known = initial_fitness is not None
     while t < iterations:
-        prey, fit = detect_and_remember(prey)
+        if known:  # the caller's fitness of the initial population stands for the first evaluation
+            fit, known = fit_old, False
+        else:
+            prey, fit = detect_and_remember(prey)
 
         elite = np.broadcast_to(best_x, (n, dim))
         cf = (1 - t / iterations) ** (2 * t / iterations)
@@ -199,6 +227,52 @@ def minimize(
         wall_s=time.perf_counter() - t_start,
         stopped_early=stopped,
     )
+
+
+def _minimize_lean(
+    detect_and_remember, best, prey, fit, lb, ub, n, dim, iterations, variant, fads, p, rng, first_half, history,
+    t_start, time_budget, target, evaluations,
+) -> MPAResult:
+    """The lean loop of `minimize`: one evaluation of the whole population per iteration."""
+    if fit is None:
+        prey, fit = detect_and_remember(prey)
+    t = 0
+    stopped = False
+    while t < iterations:
+        best_x, _ = best()
+        elite = np.broadcast_to(best_x, (n, dim))
+        cf = (1 - t / iterations) ** (2 * t / iterations)
+        r = rng.random((n, dim))
+        if t < iterations / 3:
+            if variant == "improved" and t % 2 == 1:
+                new = _share_information(prey, fit, elite, t, iterations, rng, first_half)  # eq 22
+            else:
+                rb = rng.normal(size=(n, dim))
+                new = prey + p * r * (rb * (elite - rb * prey))  # eq 17
+        elif iterations / 3 < t < 2 * iterations / 3:  # eq 18
+            rl = 0.05 * levy(rng, (n, dim))
+            rb = rng.normal(size=(n, dim))
+            new = np.where(first_half[:, None], prey + p * r * (rl * (elite - rl * prey)), elite + p * cf * (rb * (rb * elite - prey)))
+        else:  # eq 19
+            rl = 0.05 * levy(rng, (n, dim))
+            new = elite + p * cf * (rl * (rl * elite - prey))
+        if rng.random() < fads:  # eq 20 on the moved population, evaluated with it
+            u = rng.random((n, dim)) < fads
+            new = new + cf * ((lb + rng.random((n, dim)) * (ub - lb)) * u)
+        else:
+            rr = rng.random()
+            new = new + (fads * (1 - rr) + rr) * (new[rng.permutation(n)] - new[rng.permutation(n)])
+        prey, fit = detect_and_remember(new)
+        t += 1
+        history.append(best()[1])
+        if target is not None and best()[1] <= target:
+            stopped = t < iterations
+            break
+        if time_budget is not None and time.perf_counter() - t_start > time_budget:
+            stopped = t < iterations
+            break
+    best_x, best_f = best()
+    return MPAResult(best_x, best_f, history, evaluations(), t, time.perf_counter() - t_start, stopped)
 
 
 def _share_information(

@@ -56,12 +56,12 @@ class ObstacleSet:
 
     # ---------------------------------------------------------------- constructors
     @staticmethod
-    def empty() -> "ObstacleSet":
+    def empty() -> ObstacleSet:
         z2 = np.zeros((0, 2))
         return ObstacleSet(z2, z2.copy(), z2.copy(), np.zeros(0), z2.copy())
 
     @staticmethod
-    def circles(center: ArrayLike, radius: ArrayLike, velocity: ArrayLike | None = None) -> "ObstacleSet":
+    def circles(center: ArrayLike, radius: ArrayLike, velocity: ArrayLike | None = None) -> ObstacleSet:
         c = np.asarray(center, dtype=float).reshape(-1, 2)
         r = np.broadcast_to(np.asarray(radius, dtype=float), (c.shape[0],))
         v = np.zeros_like(c) if velocity is None else np.asarray(velocity, dtype=float).reshape(-1, 2)
@@ -80,7 +80,7 @@ class ObstacleSet:
         exponents: ArrayLike,
         yaw: ArrayLike = 0.0,
         velocity: ArrayLike | None = None,
-    ) -> "ObstacleSet":
+    ) -> ObstacleSet:
         c = np.asarray(center, dtype=float).reshape(-1, 2)
         k = c.shape[0]
         h = np.asarray(semi_axes, dtype=float).reshape(k, 2)
@@ -94,7 +94,7 @@ class ObstacleSet:
         return ObstacleSet(c, h, e, y, v)
 
     @staticmethod
-    def concat(sets: "list[ObstacleSet]") -> "ObstacleSet":
+    def concat(sets: list[ObstacleSet]) -> ObstacleSet:
         if not sets:
             return ObstacleSet.empty()
         return ObstacleSet(
@@ -105,11 +105,11 @@ class ObstacleSet:
     def __len__(self) -> int:
         return int(self.center.shape[0])
 
-    def subset(self, index: ArrayLike) -> "ObstacleSet":
+    def subset(self, index: ArrayLike) -> ObstacleSet:
         i = np.asarray(index)
         return ObstacleSet(self.center[i], self.semi_axes[i], self.exponents[i], self.yaw[i], self.velocity[i])
 
-    def inflated(self, margin: float) -> "ObstacleSet":
+    def inflated(self, margin: float) -> ObstacleSet:
         """The set grown to contain each obstacle's Minkowski sum with a disc of radius margin [m]
         (robot radius + safety margin).
 
@@ -127,7 +127,7 @@ class ObstacleSet:
             grown[k] *= _offset_scale(*self.semi_axes[k], *self.exponents[k], margin)
         return ObstacleSet(self.center, grown, self.exponents, self.yaw, self.velocity)
 
-    def at(self, t: float) -> "ObstacleSet":
+    def at(self, t: float) -> ObstacleSet:
         """The set with centres moved to time t [s] (constant velocity)."""
         return ObstacleSet(self.center + self.velocity * t, self.semi_axes, self.exponents, self.yaw, self.velocity)
 
@@ -212,7 +212,7 @@ def _by_kind(points: FloatArray, obs: ObstacleSet, times: FloatArray | None, fn,
     b = fn(points, obs.subset(ig), times, False)
     if len(axes) == 1:
         return _merge_columns(a, b, iq, ig, axes[0])
-    return tuple(_merge_columns(x, y, iq, ig, ax) for x, y, ax in zip(a, b, axes))
+    return tuple(_merge_columns(x, y, iq, ig, ax) for x, y, ax in zip(a, b, axes, strict=True))
 
 
 def _merge_columns(x: FloatArray, y: FloatArray, iq: np.ndarray, ig: np.ndarray, axis: int) -> FloatArray:

@@ -85,7 +85,7 @@ class DWAParams(_Params):
     clearance_cap: float = Field(3.0, gt=0, description="pseudo distances above this score as this")
 
     @model_validator(mode="after")
-    def _check(self) -> "DWAParams":
+    def _check(self) -> DWAParams:
         if self.rollout_dt > self.horizon:
             raise ValueError(f"rollout_dt ({self.rollout_dt}) must not exceed horizon ({self.horizon})")
         return self
@@ -146,6 +146,7 @@ class LocalPlannerParams(_Params):
     refine: bool = True
     segments: int = Field(1, ge=1, le=3, description="commands in the refined sequence (1 = a single (v, ω))")
     mpa: MPAParams = MPAParams(population=16, iterations=4)
+    lean: bool = Field(True, description="one population evaluation per MPA iteration (False: the reference code's two)")
     lookahead: float = Field(1.0, gt=0, description="carrot distance along the global path [m]")
     track_gain: float = Field(0.6, ge=0, description="K of eq 14's tracking term: yaw rate per saturated error [rad/s]")
     track_saturation: float = Field(0.2, gt=0, description="1/μ of eq 14: the lateral error where sat() saturates [m]")

@@ -19,7 +19,7 @@ def arc_length(path: ArrayLike) -> FloatArray:
     """Cumulative arc length at each vertex, (..., P), starting at 0 [m]."""
     p = np.asarray(path, dtype=float)
     seg = np.linalg.norm(np.diff(p, axis=-2), axis=-1)
-    return np.concatenate([np.zeros(seg.shape[:-1] + (1,)), np.cumsum(seg, axis=-1)], axis=-1)
+    return np.concatenate([np.zeros((*seg.shape[:-1], 1)), np.cumsum(seg, axis=-1)], axis=-1)
 
 
 def length(path: ArrayLike) -> FloatArray:
@@ -46,42 +46,98 @@ class Projection:
     segment: np.ndarray
 
 
+@dataclass(frozen=True)
+class PathIndex:
+    """A polyline (P, 2) [m] with its segments precomputed, for repeated projections (the
+    controller builds one per adopted path; the local planner projects every rollout onto it).
+
+    s: arc length at each vertex [m]; a: segment starts (P-1, 2); ab: segment vectors;
+    len2: squared segment lengths (floored at 1e-12); heading: segment headings [rad];
+    v2: squared norm of each vertex (for the nearest-vertex search as one matrix product).
+    """
+
+    points: FloatArray
+    s: FloatArray
+    a: FloatArray
+    ab: FloatArray
+    len2: FloatArray
+    heading: FloatArray
+    v2: FloatArray
+
+    @staticmethod
+    def build(path: ArrayLike, s_path: ArrayLike | None = None) -> PathIndex:
+        p = np.ascontiguousarray(np.asarray(path, dtype=float))
+        if p.ndim != 2 or p.shape[0] < 2 or p.shape[1] != 2:
+            raise ValueError(f"a path needs shape (P >= 2, 2), got {p.shape}")
+        s = arc_length(p) if s_path is None else np.asarray(s_path, dtype=float)
+        ab = p[1:] - p[:-1]
+        return PathIndex(
+            points=p,
+            s=s,
+            a=p[:-1],
+            ab=ab,
+            len2=np.maximum((ab**2).sum(-1), 1e-12),
+            heading=np.arctan2(ab[:, 1], ab[:, 0]),
+            v2=(p**2).sum(-1),
+        )
+
+    def __len__(self) -> int:
+        return int(self.points.shape[0])
+
+    def window(self, first: int, last: int) -> PathIndex:
+        """Vertices first..last-1 (at least two) as an index of their own (views, no copies)."""
+        first = max(0, min(first, len(self) - 2))
+        last = max(first + 2, min(last, len(self)))
+        return PathIndex(
+            self.points[first:last],
+            self.s[first:last],
+            self.a[first : last - 1],
+            self.ab[first : last - 1],
+            self.len2[first : last - 1],
+            self.heading[first : last - 1],
+            self.v2[first:last],
+        )
+
+    def project(self, points: ArrayLike) -> Projection:
+        """See `project`."""
+        pts = np.asarray(points, dtype=float)
+        flat = pts.reshape(-1, 2)
+        n = len(self)
+        # nearest vertex: argmin |q - v|^2 = argmin (|v|^2 - 2 q.v)
+        iv = np.argmin(self.v2 - 2.0 * (flat @ self.points.T), axis=1)
+        best_d2 = np.full(len(flat), np.inf)
+        best_seg = np.zeros(len(flat), dtype=np.intp)
+        best_u = np.zeros(len(flat))
+        # candidate segments: the one ending at the vertex and the one starting there
+        for seg in (np.clip(iv - 1, 0, n - 2), np.clip(iv, 0, n - 2)):
+            a, ab = self.a[seg], self.ab[seg]
+            rx, ry = flat[:, 0] - a[:, 0], flat[:, 1] - a[:, 1]
+            u = np.clip((rx * ab[:, 0] + ry * ab[:, 1]) / self.len2[seg], 0.0, 1.0)
+            dx, dy = rx - u * ab[:, 0], ry - u * ab[:, 1]
+            d2 = dx * dx + dy * dy
+            better = d2 < best_d2
+            best_d2 = np.where(better, d2, best_d2)
+            best_seg = np.where(better, seg, best_seg)
+            best_u = np.where(better, u, best_u)
+        s = self.s[best_seg] + best_u * np.sqrt(self.len2[best_seg])
+        shape = pts.shape[:-1]
+        return Projection(
+            s=s.reshape(shape),
+            distance=np.sqrt(best_d2).reshape(shape),
+            heading=self.heading[best_seg].reshape(shape),
+            segment=best_seg.reshape(shape),
+        )
+
+
 def project(points: ArrayLike, path: ArrayLike, s_path: ArrayLike | None = None) -> Projection:
     """Project points (..., 2) onto the polyline path (P, 2); all results have shape (...).
 
     The nearest vertex is found first; the exact foot point is then taken on the segments on
     either side of it (exact for the nearest segment whenever the path turns by less than 90°
-    between vertices, which holds for the densely sampled paths used here).
+    between vertices, which holds for the densely sampled paths used here). Repeated projections
+    onto one path: build a `PathIndex` once.
     """
-    pts = np.asarray(points, dtype=float)
-    p = np.asarray(path, dtype=float)
-    s_path = arc_length(p) if s_path is None else np.asarray(s_path, dtype=float)
-    n = len(p)
-    flat = pts.reshape(-1, 2)
-    d2v = (flat[:, None, 0] - p[:, 0]) ** 2 + (flat[:, None, 1] - p[:, 1]) ** 2  # (M, P)
-    iv = np.argmin(d2v, axis=1)
-    # candidate segments: the one ending at the vertex and the one starting there
-    seg = np.stack([np.clip(iv - 1, 0, n - 2), np.clip(iv, 0, n - 2)], axis=1)  # (M, 2)
-    a = p[seg]
-    ab = p[seg + 1] - a
-    ab2 = np.maximum((ab**2).sum(-1), 1e-12)
-    rel = flat[:, None, :] - a
-    u = np.clip((rel * ab).sum(-1) / ab2, 0.0, 1.0)
-    foot = a + u[..., None] * ab
-    d2 = ((flat[:, None, :] - foot) ** 2).sum(-1)
-    pick = np.argmin(d2, axis=1)
-    rows = np.arange(len(flat))
-    best = seg[rows, pick]
-    ub = u[rows, pick]
-    s = s_path[best] + ub * np.sqrt(ab2[rows, pick])
-    heading = np.arctan2(ab[rows, pick, 1], ab[rows, pick, 0])
-    shape = pts.shape[:-1]
-    return Projection(
-        s=s.reshape(shape),
-        distance=np.sqrt(d2[rows, pick]).reshape(shape),
-        heading=heading.reshape(shape),
-        segment=best.reshape(shape),
-    )
+    return PathIndex.build(path, s_path).project(points)
 
 
 def point_at(path: ArrayLike, s: ArrayLike, s_path: ArrayLike | None = None) -> FloatArray:

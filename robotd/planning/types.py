@@ -67,6 +67,8 @@ class Diagnostics:
     step_ms: float = 0.0
     replanned: bool = False
     replan_ms: float = 0.0
+    inline_plan_ms: float = 0.0  # wall time of a global plan computed inside this step (inline runner) [ms]
+    adopted_plan: bool = False  # this step adopted a new global plan (inline or from the worker)
     global_path: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
     local_trajectory: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
     reference: tuple[float, float] = (0.0, 0.0)
