@@ -25,18 +25,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--steps", type=int, default=600, help="control steps of the closed loop (10 Hz)")
     p.add_argument("--plans", type=int, default=10, help="global plans to time")
     p.add_argument("--density", type=float, default=30 / 9, help="obstacles per 100 m^2 (30 on 30 m x 30 m)")
+    p.add_argument("--size", type=float, default=30.0, help="side of the square field [m] (40 m at density 19: ~300 obstacles)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", metavar="FILE")
     p.set_defaults(func=run)
 
 
-def benchmark(planner: str, steps: int, plans: int, density: float, seed: int) -> dict:
-    scenario = random_field(seed, density=density)
+def benchmark(planner: str, steps: int, plans: int, density: float, seed: int, size: float = 30.0) -> dict:
+    scenario = random_field(seed, density=density, width=size, height=size)
     world = World(scenario, seed=seed)
     params = ControllerParams(planner=planner, seed=seed, workspace=(0.0, 0.0, world.width, world.height))
     ctl = Controller(params)
     goal = Goal(scenario.goal.x, scenario.goal.y, tolerance=scenario.goal.tolerance)
     step_ms, qp_ms, replan_ms, n_obstacles = [], [], [], []
+    adopting: list[bool] = []
     qp_cases = []
     for _ in range(steps):
         obstacles = world.ideal_obstacles()
@@ -45,6 +47,7 @@ def benchmark(planner: str, steps: int, plans: int, density: float, seed: int) -
         u_prev = ctl.u_prev.copy()
         cmd = ctl.step(obs)
         step_ms.append(cmd.diagnostics.step_ms)
+        adopting.append(cmd.diagnostics.adopted_plan)
         if cmd.diagnostics.replanned:
             replan_ms.append(cmd.diagnostics.replan_ms)
         if cmd.diagnostics.qp_status != "not run":
@@ -70,6 +73,7 @@ def benchmark(planner: str, steps: int, plans: int, density: float, seed: int) -
         plan_ms.append(plan.wall_s * 1e3)
         plan_ok += plan.collision_free
     pct = lambda xs, q: float(np.percentile(xs, q)) if len(xs) else float("nan")  # noqa: E731
+    plain = [t for t, a in zip(step_ms, adopting, strict=True) if not a]
     return {
         "planner": planner,
         "scenario": scenario.name,
@@ -78,6 +82,8 @@ def benchmark(planner: str, steps: int, plans: int, density: float, seed: int) -
         "step_ms_p50": pct(step_ms, 50),
         "step_ms_p99": pct(step_ms, 99),
         "step_ms_max": pct(step_ms, 100),
+        "step_ms_p99_without_adoption": pct(plain, 99),
+        "adopting_steps": len(step_ms) - len(plain),
         "qp_ms_p50": pct(qp_ms, 50),
         "qp_ms_p99": pct(qp_ms, 99),
         "global_plan_ms": pct(plan_ms, 50),
@@ -89,9 +95,10 @@ def benchmark(planner: str, steps: int, plans: int, density: float, seed: int) -
 
 
 def run(args: argparse.Namespace) -> int:
-    r = benchmark(args.planner, args.steps, args.plans, args.density, args.seed)
+    r = benchmark(args.planner, args.steps, args.plans, args.density, args.seed, args.size)
     rows = [
         ["controller step p50 / p99 [ms]", f"{r['step_ms_p50']:.2f} / {r['step_ms_p99']:.2f}", "p99 <= 10"],
+        [f"step p99 without the {r['adopting_steps']} plan-adopting steps [ms]", f"{r['step_ms_p99_without_adoption']:.2f}", ""],
         ["QP (safety filter) p50 / p99 [ms]", f"{r['qp_ms_p50']:.3f} / {r['qp_ms_p99']:.3f}", "p99 <= 1.5"],
         ["global plan median / p90 [ms]", f"{r['global_plan_ms']:.1f} / {r['global_plan_ms_p90']:.1f}", "<= 100"],
     ]
