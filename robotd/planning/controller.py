@@ -16,12 +16,12 @@ import time
 import numpy as np
 
 from . import path as pathlib
-from .global_planner import GlobalPlan, GlobalPlanner
+from .global_planner import GlobalPlan, GlobalPlanner, PlanFailure
 from .kinematics import twist_to_wheels, wheels_to_twist, wrap_angle
 from .local_planner import LocalPlanner, PathTarget
 from .obstacles import FloatArray, ObstacleSet, near
 from .params import ControllerParams
-from .path_blocked import BlockedCheck
+from .path_blocked import BlockedCheck, static_rows
 from .plan_runner import InlineRunner, PlanRequest, PlanRunner
 from .safety_filter import SafetyFilter, brake
 from .types import Command, Diagnostics, Goal, Observation
@@ -63,6 +63,8 @@ class Controller:
         self._failing_since = 0.0
         self._now = 0.0
         self.unreachable_reason = ""
+        self._unreachable_map: FloatArray | None = None
+        self._request_static: ObstacleSet | None = None
         self.u_prev = np.zeros(2)
         self.prev_twist = (0.0, 0.0)
         self._reached = False
@@ -92,7 +94,7 @@ class Controller:
         dist_goal = float(np.hypot(self.goal.x - pose[0], self.goal.y - pose[1]))
         if self._reached or dist_goal <= self.goal.tolerance:
             return self._at_goal(obs, pose, v_c, w_c, diag, t0)
-        if self.unreachable_reason:
+        if self.unreachable_reason and not self._map_changed(obs.obstacles):
             return self._finish(self._brake_command(diag, self.unreachable_reason), t0, "unreachable", diag)
 
         if p.planner == "classic-dwa":
@@ -127,6 +129,19 @@ class Controller:
             diag.reason = "no admissible command in the dynamic window: evading"
         return self._finish(self._filtered(pose, u_ref, obs.obstacles, diag), t0, "navigating", diag)
 
+    def _map_changed(self, obstacles: ObstacleSet) -> bool:
+        """For a goal proven unreachable: True (and the verdict withdrawn) once the static
+        obstacles differ from the map the proof was made on (an obstacle moved away)."""
+        if self._unreachable_map is None:
+            return False
+        rows = static_rows(_static(obstacles, self.params.moving_speed))
+        if rows.shape == self._unreachable_map.shape and np.array_equal(rows, self._unreachable_map):
+            return False
+        self.unreachable_reason = ""
+        self._unreachable_map = None
+        self._last_request_t = -math.inf
+        return True
+
     # ------------------------------------------------------------------ goal handling
     def _set_goal(self, goal: Goal | None) -> None:
         if goal == self.goal:
@@ -142,6 +157,7 @@ class Controller:
         self._last_request_t = -math.inf
         self.failures = 0
         self.unreachable_reason = ""
+        self._unreachable_map = None
         self._reached = False
 
     def _at_goal(self, obs: Observation, pose: FloatArray, v_c: float, w_c: float, diag: Diagnostics, t0: float) -> Command:
@@ -221,6 +237,7 @@ class Controller:
                 runs=gp.first_plan_runs if self.plan is None else 1,
             )
             self._last_request_t = obs.t
+            self._request_static = static
             t_submit = time.perf_counter()
             submitted = self.runner.submit(self.global_planner, request)
             if isinstance(self.runner, InlineRunner):
@@ -274,10 +291,11 @@ class Controller:
             self._plan_invalid = False
             self.failures = 0
             return True
-        if plan.reason.startswith("goal outside"):
+        if plan.failure in (PlanFailure.GOAL_OUTSIDE, PlanFailure.GOAL_BLOCKED, PlanFailure.NO_ROUTE):
             self.unreachable_reason = plan.reason
+            # proven on the map the plan saw: re-checked when that map changes
+            self._unreachable_map = static_rows(self._request_static) if self._request_static is not None else None
             return False
-        # a goal inside an obstacle may be a passing obstacle or a false detection: retried like any failure
         self._register_failure(plan.reason)
         return False
 
@@ -288,7 +306,14 @@ class Controller:
             self._failing_since = self._now
         still_usable = self.plan is not None and not self._plan_invalid
         failing_for = self._now - self._failing_since
-        if self.failures >= gp.max_failures and failing_for >= gp.unreachable_after and not still_usable:
+        # A failed search is not a proof: only the route layer's complete search (or a goal
+        # outside the workspace) makes a goal unreachable. Without the route layer, the old rule.
+        if (
+            not gp.route
+            and self.failures >= gp.max_failures
+            and failing_for >= gp.unreachable_after
+            and not still_usable
+        ):
             self.unreachable_reason = f"{reason} ({self.failures} attempts in {failing_for:.0f} s)"
 
     # ------------------------------------------------------------------ local targets

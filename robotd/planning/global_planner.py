@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from enum import StrEnum
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -26,9 +27,21 @@ from .clearance_map import ClearanceMap, build_clearance_map
 from .mpa import minimize
 from .obstacles import FloatArray, ObstacleSet, min_pseudo_distance
 from .params import GlobalPlannerParams, RobotParams
+from .route import Route, RouteStatus, find_route
 
 Bounds = tuple[tuple[float, float], tuple[float, float]]
 _DETOUR = 1.4
+
+
+class PlanFailure(StrEnum):
+    """Why a plan is not collision-free (NONE when it is)."""
+
+    NONE = ""
+    GOAL_OUTSIDE = "goal outside the workspace"
+    GOAL_BLOCKED = "goal inside an obstacle"
+    NO_ROUTE = "no route"  # proven by the complete search on the known map
+    NOT_FOUND = "not found within the budget"  # the optimiser's best path still collides
+    PLANNER_ERROR = "planner error"  # the worker raised or died
 
 
 @dataclass
@@ -46,6 +59,8 @@ class GlobalPlan:
     evaluations: int = 0
     wall_s: float = 0.0
     reason: str = ""
+    failure: PlanFailure = PlanFailure.NONE
+    route: FloatArray | None = None  # the route layer's polyline (R, 2) [m], None without one
 
 
 class GlobalPlanner:
@@ -84,15 +99,28 @@ class GlobalPlanner:
         hi = np.array(bounds[1], dtype=float) - wall
 
         if np.any(goal < lo) or np.any(goal > hi):
-            return self._failed(start, goal, t0, "goal outside the workspace (with the robot's radius)")
+            return self._failed(start, goal, t0, "goal outside the workspace (with the robot's radius)", PlanFailure.GOAL_OUTSIDE)
         if len(exact) and min_pseudo_distance(goal, exact) < 0:
-            return self._failed(start, goal, t0, "goal inside an obstacle (with the robot's radius)")
+            return self._failed(start, goal, t0, "goal inside an obstacle (with the robot's radius)", PlanFailure.GOAL_BLOCKED)
 
         cmap = build_clearance_map(planning, np.array(bounds[0]), np.array(bounds[1]), prm.grid_resolution)
-        k = prm.waypoints
         straight = float(np.linalg.norm(goal - start))
-        # the curve is sampled for a path up to DETOUR times the straight line
-        n_samples = int(np.clip(prm.samples_per_metre * _DETOUR * straight, 40, 600))
+        route: Route | None = None
+        k = prm.waypoints
+        expected = _DETOUR * straight  # expected path length [m]
+        if prm.route:
+            route = find_route(cmap, start, goal, lo, hi, prm.route_stride)
+            if route.status is RouteStatus.NO_ROUTE:
+                return self._failed(
+                    start, goal, t0, "no route to the goal for the robot's footprint (complete search of the known map)",
+                    PlanFailure.NO_ROUTE,
+                )
+            if route.status is RouteStatus.FOUND:
+                corners = len(route.polyline) - 2
+                k = int(np.clip(max(prm.waypoints, 2 * corners + 3, math.ceil(route.length / prm.route_spacing)), 1, prm.max_waypoints))
+                expected = 1.2 * route.length
+        # the curve is sampled for the expected path length
+        n_samples = int(np.clip(prm.samples_per_metre * expected, 40, 1500))
         fixed_head = [start]
         if start_heading is not None and prm.lead > 0:
             ahead = start + prm.lead * np.array([np.cos(start_heading), np.sin(start_heading)])
@@ -101,7 +129,7 @@ class GlobalPlanner:
         basis = pathlib.bspline_basis(k + nh + 1, n_samples)
         # Samples near the start are forgiven when the robot already stands inside the clearance band.
         start_inside = cmap.lookup(start) < 0
-        forgive = np.linspace(0, 1, n_samples) * _DETOUR * straight < 0.6 if start_inside else None
+        forgive = np.linspace(0, 1, n_samples) * expected < 0.6 if start_inside else None
 
         # The fixed end points' share of every curve, then one matrix product for the free points.
         ends = basis[:, :nh] @ np.array(fixed_head) + basis[:, -1:] * goal  # (S, 2)
@@ -118,6 +146,13 @@ class GlobalPlanner:
         lower = np.tile(lo, k)
         upper = np.tile(hi, k)
         seeds = [np.linspace(start, goal, k + 2)[1:-1].ravel()]
+        route_seeds = None
+        if route is not None and route.status is RouteStatus.FOUND:
+            base = _route_seed(route.polyline, k)
+            seeds = [np.clip(base.ravel(), np.tile(lo, k), np.tile(hi, k))]
+            m = prm.mpa.population // 2
+            sigma = np.linspace(0.05, 0.5, m)[:, None]
+            route_seeds = np.clip(base.ravel()[None, :] + sigma * rng.normal(size=(m, 2 * k)), np.tile(lo, k), np.tile(hi, k))
         if warm_start is not None and warm_start.control.shape == (k + 2 + (nh - 1), 2):
             seeds.insert(0, np.clip(warm_start.control[nh:-1].ravel(), lower, upper))
         elif warm_start is not None and len(warm_start.path) >= 2:
@@ -145,7 +180,10 @@ class GlobalPlanner:
                 p=prm.mpa.p,
                 rng=rng,
                 initial=np.concatenate(
-                    [np.array(seeds if attempt == 0 else seeds[-1:]), _via_seeds(fixed_head[-1], goal, lo, hi, k, prm.mpa.population // 2, rng)]
+                    [
+                        np.array(seeds if attempt == 0 else seeds[-1:]),
+                        route_seeds if route_seeds is not None else _via_seeds(fixed_head[-1], goal, lo, hi, k, prm.mpa.population // 2, rng),
+                    ]
                 ),
                 time_budget=max(remaining, 1e-3),
             )
@@ -162,9 +200,19 @@ class GlobalPlanner:
             h = np.where(forgive, np.inf, h)
         h_min = float(h.min())
         ok = bool(h_min >= 0.0)
+        control = np.concatenate([np.array(fixed_head), best.best_x.reshape(k, 2), goal[None]])
+        if not ok and route is not None and route.status is RouteStatus.FOUND:
+            # the optimiser's best curve still touches something: the route's own polyline is
+            # collision-free by construction (up to the raster); take it if the exact test agrees
+            poly = pathlib.resample(route.polyline, 0.05)
+            hp = min_pseudo_distance(poly, exact) if len(exact) else np.full(len(poly), np.inf)
+            if start_inside:
+                hp = np.where(pathlib.arc_length(poly) < 0.6, np.inf, hp)
+            if float(hp.min()) >= 0.0:
+                curve, h_min, ok, control = poly, float(hp.min()), True, np.zeros((0, 2))
         return GlobalPlan(
             path=curve,
-            control=np.concatenate([np.array(fixed_head), best.best_x.reshape(k, 2), goal[None]]),
+            control=control,
             length=float(pathlib.length(curve)),
             collision_free=ok,
             fitness=float(best.best_f),
@@ -174,9 +222,11 @@ class GlobalPlanner:
             evaluations=evaluations,
             wall_s=time.perf_counter() - t0,
             reason="" if ok else "no collision-free path found within the budget",
+            failure=PlanFailure.NONE if ok else PlanFailure.NOT_FOUND,
+            route=None if route is None or route.status is not RouteStatus.FOUND else route.polyline,
         )
 
-    def _failed(self, start: FloatArray, goal: FloatArray, t0: float, reason: str) -> GlobalPlan:
+    def _failed(self, start: FloatArray, goal: FloatArray, t0: float, reason: str, failure: PlanFailure) -> GlobalPlan:
         line = np.stack([start, goal])
         return GlobalPlan(
             path=line,
@@ -187,7 +237,19 @@ class GlobalPlanner:
             min_pseudo_distance=-math.inf,
             wall_s=time.perf_counter() - t0,
             reason=reason,
+            failure=failure,
         )
+
+
+def _route_seed(polyline: FloatArray, k: int) -> FloatArray:
+    """(k, 2) control points along the route: one at each corner (the B-spline is pulled towards
+    it), the rest spread evenly by arc length."""
+    s = pathlib.arc_length(polyline)
+    corners = s[1:-1]
+    extra = max(0, k - len(corners))
+    even = np.linspace(0.0, s[-1], extra + 2)[1:-1]
+    at = np.sort(np.concatenate([corners, even]))[:k] if len(corners) <= k else np.linspace(0.0, s[-1], k + 2)[1:-1]
+    return pathlib.point_at(polyline, at, s)
 
 
 def _via_seeds(a: FloatArray, goal: FloatArray, lo: FloatArray, hi: FloatArray, k: int, m: int, rng: np.random.Generator) -> FloatArray:

@@ -113,7 +113,11 @@ class MPAParams(_Params):
 class GlobalPlannerParams(_Params):
     """Waypoint path optimised by MPA (the improved one by default)."""
 
-    waypoints: int = Field(5, ge=1, le=20, description="free control points between start and goal")
+    waypoints: int = Field(5, ge=1, le=20, description="free control points between start and goal (at least; the route may need more)")
+    route: bool = Field(True, description="the route layer: a complete lattice search supplies the topology and the MPA's seeds")
+    route_stride: int = Field(2, ge=1, le=8, description="the route lattice takes every n-th cell of the H raster")
+    route_spacing: float = Field(3.0, gt=0, description="at least one control point per this much route length [m]")
+    max_waypoints: int = Field(40, ge=1, le=200, description="most free control points a routed path gets")
     mpa: MPAParams = MPAParams(population=50, iterations=50)
     restarts: int = Field(2, ge=0, description="extra cold MPA runs when the warm run is not collision-free")
     first_plan_runs: int = Field(
@@ -126,7 +130,7 @@ class GlobalPlannerParams(_Params):
     w_turn: float = Field(0.5, ge=0, description="penalty per radian of heading change [m/rad]")
     max_curvature: float = Field(0.8, gt=0, description="curvature the robot tracks at speed [1/m]")
     w_curvature: float = Field(5.0, ge=0, description="penalty per radian of turning beyond max_curvature [m/rad]")
-    lead: float = Field(0.6, ge=0, description="a moving robot's path leaves along its heading for this long [m]")
+    lead: float = Field(0.0, ge=0, description="a moving robot's path leaves along its heading for this long [m] (0: free; a fixed point ahead kept re-plans from turning away from a new obstacle)")
     improvement: float = Field(0.3, ge=0, description="a periodic re-plan is adopted only if shorter by this [m]")
     w_proximity: float = Field(1.0, ge=0, description="penalty for pseudo distance below proximity_threshold")
     proximity_threshold: float = Field(0.8, ge=0, description="pseudo distance the path keeps if it can (d0)")
@@ -137,7 +141,7 @@ class GlobalPlannerParams(_Params):
     unreachable_after: float = Field(
         15.0, ge=0, description="... and failing for at least this long [s] (each retry is a fresh random search)"
     )
-    retry_period: float = Field(1.0, gt=0, description="wait after a failed plan before the next attempt [s]")
+    retry_period: float = Field(0.1, gt=0, description="wait after a failed plan before the next attempt [s]")
 
 
 class LocalPlannerParams(_Params):

@@ -13,7 +13,7 @@ import numpy as np
 from .obstacles import FloatArray, ObstacleSet, min_pseudo_distance
 
 
-def _rows(obs: ObstacleSet) -> FloatArray:
+def static_rows(obs: ObstacleSet) -> FloatArray:
     """(K, 7) the static description of each obstacle: centre, semi-axes, exponents, yaw."""
     return np.concatenate([obs.center, obs.semi_axes, obs.exponents, obs.yaw[:, None]], axis=1)
 
@@ -36,7 +36,7 @@ class BlockedCheck:
         self.checked = 0
         if len(static) == 0 or len(ahead) == 0:
             return True
-        rows = _rows(static)
+        rows = static_rows(static)
         known = self._clear_rows
         if known is not None and known.shape == rows.shape and np.array_equal(known, rows):
             return True  # the same obstacles as at the last check, all clear of the path

@@ -70,31 +70,40 @@ def test_non_finite_input_brakes_and_names_it(field):
     assert np.all(np.isfinite(cmd.wheel_speeds))
 
 
-def test_goal_inside_an_obstacle_becomes_unreachable_after_retries():
+def test_goal_inside_an_obstacle_is_unreachable_within_a_second():
     ctl = Controller()
-    gp = ctl.params.global_planner
     obstacle = ObstacleSet.circles([[10, 10]], 1.0)
     t, cmd = 0.0, None
-    while t < 20.0:
+    while t < 1.0:
         cmd = ctl.step(Observation(t, np.array([1.0, 1.0, 0.0]), np.zeros(2), obstacle, Goal(10.0, 10.2)))
         if cmd.status == "unreachable":
             break
-        assert cmd.wheel_speeds == pytest.approx([0, 0])  # held still while retrying
         t += 0.1
     assert cmd.status == "unreachable" and "goal inside" in cmd.diagnostics.reason
-    # not at the first failure: retried every retry_period until both limits are passed
-    assert t >= gp.unreachable_after and ctl.failures >= gp.max_failures
-    assert t < gp.unreachable_after + gp.max_failures * gp.retry_period + 1.0
+    assert cmd.wheel_speeds == pytest.approx([0, 0])
+
+
+def test_a_sealed_goal_is_unreachable_at_once_and_reopens_when_a_wall_goes():
+    walls = [[[8.0, 10.0], [3.0, 0.2]], [[8.0, 6.0], [3.0, 0.2]], [[5.0, 8.0], [0.2, 2.2]], [[11.0, 8.0], [0.2, 2.2]]]
+    ring = ObstacleSet.superquadrics([w[0] for w in walls], [w[1] for w in walls], [[10, 10]] * 4)
+    ctl = Controller(ControllerParams(workspace=(0, 0, 16, 16)))
+    pose = np.array([1.0, 1.0, 0.0])
+    cmd = ctl.step(Observation(0.0, pose, np.zeros(2), ring, Goal(8.0, 8.0)))
+    assert cmd.status == "unreachable" and "no route" in cmd.diagnostics.reason
+    opened = ring.subset([0, 1, 2])  # the east wall moved away: the route re-opens
+    for k in range(1, 5):
+        cmd = ctl.step(Observation(0.1 * k, pose, np.zeros(2), opened, Goal(8.0, 8.0)))
+    assert cmd.status == "navigating" and len(ctl.global_path) > 2
 
 
 def test_a_false_obstacle_on_the_goal_that_goes_away_is_not_fatal():
     ctl = Controller(ControllerParams(workspace=(0, 0, 12, 6)))
     ghost = ObstacleSet.circles([[11.0, 3.0]], 0.3)
     pose = np.array([1.0, 3.0, 0.0])
-    for k in range(20):  # 2 s of a detection sitting on the goal
+    for k in range(20):  # 2 s of a detection sitting on the goal: unreachable on that map
         cmd = ctl.step(Observation(0.1 * k, pose, np.zeros(2), ghost, Goal(11.0, 3.0)))
-    assert cmd.status == "navigating" and ctl.failures > 0
-    for k in range(20, 40):
+    assert cmd.status == "unreachable"
+    for k in range(20, 40):  # the map changed: checked again, and the goal is reachable
         cmd = ctl.step(Observation(0.1 * k, pose, np.zeros(2), ObstacleSet.empty(), Goal(11.0, 3.0)))
     assert cmd.status == "navigating" and ctl.failures == 0 and len(ctl.global_path) > 2
 
