@@ -18,9 +18,9 @@ from .report import table
 
 VARIANTS: dict[str, dict[str, Any]] = {
     "off": {"local": {"refine": False}},
-    "lean, 4 iterations": {"local": {"refine": True, "lean": True}},
-    "lean, 2 iterations": {"local": {"refine": True, "lean": True, "mpa": {"iterations": 2}}},
-    "two evaluations per iteration": {"local": {"refine": True, "lean": False}},
+    "receding (default)": {"local": {"refine": True, "receding": True}},
+    "per step, lean, 4 iterations": {"local": {"refine": True, "receding": False, "lean": True}},
+    "per step, reference loop": {"local": {"refine": True, "receding": False, "lean": False}},
 }
 
 

@@ -22,7 +22,7 @@ from .dynamic_window import (
     within_wheel_limits,
 )
 from .kinematics import wrap_angle
-from .mpa import minimize
+from .mpa import lean_move, minimize
 from .obstacles import FloatArray, ObstacleSet, near
 from .params import ClassicDWAParams, DWAParams, LocalPlannerParams, RobotParams
 
@@ -78,6 +78,9 @@ class LocalPlanner:
         self.classic = classic
         self.variant = "original" if planner == "dwa-mpa" else "improved"
         self._warm: FloatArray | None = None  # last refined (v, ω), a seed of the next refinement
+        self._pop: FloatArray | None = None  # receding MPA: the population (N, 2) carried over cycles
+        self._pop_score: FloatArray = np.zeros(0)
+        self._t = 0  # receding MPA: iteration within its cycle of `iterations`
 
     def plan(
         self,
@@ -93,32 +96,70 @@ class LocalPlanner:
         robot, dwa = self.robot, self.dwa
         window = dynamic_window(v_c, omega_c, robot, dwa.window_time)
         local_obs = self._local_obstacles(pose, obstacles)
-        candidates = sample_window(window, robot, dwa, v_c, omega_c)
-        if len(candidates) == 0:  # wheel limits exclude the whole window: take its slowest corner
-            candidates = np.array([[window.v_lo, float(np.clip(0.0, window.w_lo, window.w_hi))]])
-        warm = self._warm
-        if warm is not None and window.contains(*warm) and within_wheel_limits(*warm, robot):
-            candidates = np.vstack([candidates, warm])  # last cycle's refined command (warm start)
-        self._warm = None
+        grid = sample_window(window, robot, dwa, v_c, omega_c)
+        if len(grid) == 0:  # wheel limits exclude the whole window: take its slowest corner
+            grid = np.array([[window.v_lo, float(np.clip(0.0, window.w_lo, window.w_hi))]])
+        refine = self.planner != "classic-dwa" and self.local.refine
+        receding = refine and self.local.receding and self.local.segments == 1
+        candidates, old, moved = grid, None, None
+        if receding and self._pop is not None:
+            old = np.clip(self._pop, window.lower, window.upper)
+            fit = np.where(np.isfinite(self._pop_score), -self._pop_score, np.inf)
+            m = self.local.mpa
+            moved = lean_move(old, fit, old[int(np.argmax(self._pop_score))], self._t, m.iterations, self.variant, m.fads, m.p,
+                              rng, window.lower, window.upper)
+            moved = np.clip(moved, window.lower, window.upper)
+            candidates = np.concatenate([grid, old, moved])
+        elif refine and not receding:
+            warm = self._warm
+            if warm is not None and window.contains(*warm) and within_wheel_limits(*warm, robot):
+                candidates = np.vstack([grid, warm])  # last cycle's refined command (warm start)
+            self._warm = None
+        # one vectorised evaluation: the grid and, receding, the MPA population and its move
         ev = evaluate_rollouts(pose, candidates, local_obs, robot, dwa)
         if self.planner == "classic-dwa":
             scores = self._score_classic(ev, target.goal)
         else:
             scores = self._score_paper(ev, target, prev, window)
+        if len(candidates) > len(grid):
+            scores[len(grid):] = np.where(within_wheel_limits(candidates[len(grid):, 0], candidates[len(grid):, 1], robot),
+                                          scores[len(grid):], -np.inf)
+        if receding:
+            self._update_population(grid, scores, old, moved)
         if not ev.admissible.any():
             # nothing can stop in time (a moving obstacle closing in): put the collision off longest
             best = int(np.argmax(np.where(np.isfinite(ev.t_collision), ev.t_collision, np.inf)))
             v, w = float(candidates[best, 0]), float(candidates[best, 1])
-            return LocalPlan(v, w, -math.inf, ev.poses[best], len(candidates), 0, False, evasive=True)
+            return LocalPlan(v, w, -math.inf, ev.poses[best], len(grid), 0, False, evasive=True)
         best = int(np.argmax(scores))
         v, w, score = float(candidates[best, 0]), float(candidates[best, 1]), float(scores[best])
         traj = ev.poses[best]
-        refined = False
-        if self.planner != "classic-dwa" and self.local.refine:
+        refined = best >= len(grid) and receding
+        if refine and not receding:
             v, w, score, traj, refined = self._refine(pose, window, local_obs, target, prev, candidates, scores, rng, (v, w, score, traj))
             if refined:
                 self._warm = np.array([v, w])
-        return LocalPlan(v, w, score, traj, len(candidates), int(ev.admissible.sum()), refined)
+        return LocalPlan(v, w, score, traj, len(grid), int(ev.admissible[: len(grid)].sum()), refined)
+
+    def _update_population(self, grid: FloatArray, scores: FloatArray, old: FloatArray | None, moved: FloatArray | None) -> None:
+        """Receding MPA: marine memory between the population and its move (both scored in this
+        cycle's state), and the grid's best in place of the worst member when it is better.
+        The first cycle takes the best grid candidates."""
+        n, ng = self.local.mpa.population, len(grid)
+        if old is None or moved is None:
+            order = np.resize(np.argsort(-scores[:ng], kind="stable")[:n], n)
+            pop, pop_s = grid[order].copy(), scores[order].copy()
+        else:
+            s_old, s_new = scores[ng : ng + n], scores[ng + n :]
+            take = s_new >= s_old
+            pop = np.where(take[:, None], moved, old)
+            pop_s = np.where(take, s_new, s_old)
+            g = int(np.argmax(scores[:ng]))
+            worst = int(np.argmin(pop_s))
+            if scores[g] > pop_s[worst]:
+                pop[worst], pop_s[worst] = grid[g], scores[g]
+        self._pop, self._pop_score = pop, pop_s
+        self._t = (self._t + 1) % self.local.mpa.iterations
 
     def admissible(self, pose: FloatArray, v: float, omega: float, obstacles: ObstacleSet) -> bool:
         """Whether holding (v, ω) passes the Va test (eq 10) among these true-size obstacles."""

@@ -239,29 +239,7 @@ def _minimize_lean(
     t = 0
     stopped = False
     while t < iterations:
-        best_x, _ = best()
-        elite = np.broadcast_to(best_x, (n, dim))
-        cf = (1 - t / iterations) ** (2 * t / iterations)
-        r = rng.random((n, dim))
-        if t < iterations / 3:
-            if variant == "improved" and t % 2 == 1:
-                new = _share_information(prey, fit, elite, t, iterations, rng, first_half)  # eq 22
-            else:
-                rb = rng.normal(size=(n, dim))
-                new = prey + p * r * (rb * (elite - rb * prey))  # eq 17
-        elif iterations / 3 < t < 2 * iterations / 3:  # eq 18
-            rl = 0.05 * levy(rng, (n, dim))
-            rb = rng.normal(size=(n, dim))
-            new = np.where(first_half[:, None], prey + p * r * (rl * (elite - rl * prey)), elite + p * cf * (rb * (rb * elite - prey)))
-        else:  # eq 19
-            rl = 0.05 * levy(rng, (n, dim))
-            new = elite + p * cf * (rl * (rl * elite - prey))
-        if rng.random() < fads:  # eq 20 on the moved population, evaluated with it
-            u = rng.random((n, dim)) < fads
-            new = new + cf * ((lb + rng.random((n, dim)) * (ub - lb)) * u)
-        else:
-            rr = rng.random()
-            new = new + (fads * (1 - rr) + rr) * (new[rng.permutation(n)] - new[rng.permutation(n)])
+        new = lean_move(prey, fit, best()[0], t, iterations, variant, fads, p, rng, lb, ub)
         prey, fit = detect_and_remember(new)
         t += 1
         history.append(best()[1])
@@ -273,6 +251,50 @@ def _minimize_lean(
             break
     best_x, best_f = best()
     return MPAResult(best_x, best_f, history, evaluations(), t, time.perf_counter() - t_start, stopped)
+
+
+def lean_move(
+    prey: NDArray[np.float64],
+    fit: NDArray[np.float64],
+    best_x: NDArray[np.float64],
+    t: int,
+    iterations: int,
+    variant: Variant,
+    fads: float,
+    p: float,
+    rng: np.random.Generator,
+    lb: NDArray[np.float64],
+    ub: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """One lean MPA move of the population prey (N, D) with fitness fit (N,) and top predator
+    best_x (D,) at iteration t of `iterations`: the phase update (eq 17, with the improved variant
+    eq 22 every other iteration of the first third; eq 18; eq 19) followed by the FADs step
+    (eq 20). The caller clamps, evaluates and applies the marine memory."""
+    n, dim = prey.shape
+    first_half = np.arange(n) < n // 2
+    elite = np.broadcast_to(best_x, (n, dim))
+    cf = (1 - t / iterations) ** (2 * t / iterations)
+    r = rng.random((n, dim))
+    if t < iterations / 3:
+        if variant == "improved" and t % 2 == 1:
+            new = _share_information(prey, fit, elite, t, iterations, rng, first_half)  # eq 22
+        else:
+            rb = rng.normal(size=(n, dim))
+            new = prey + p * r * (rb * (elite - rb * prey))  # eq 17
+    elif iterations / 3 < t < 2 * iterations / 3:  # eq 18
+        rl = 0.05 * levy(rng, (n, dim))
+        rb = rng.normal(size=(n, dim))
+        new = np.where(first_half[:, None], prey + p * r * (rl * (elite - rl * prey)), elite + p * cf * (rb * (rb * elite - prey)))
+    else:  # eq 19
+        rl = 0.05 * levy(rng, (n, dim))
+        new = elite + p * cf * (rl * (rl * elite - prey))
+    if rng.random() < fads:  # eq 20 on the moved population, evaluated with it
+        u = rng.random((n, dim)) < fads
+        new = new + cf * ((lb + rng.random((n, dim)) * (ub - lb)) * u)
+    else:
+        rr = rng.random()
+        new = new + (fads * (1 - rr) + rr) * (new[rng.permutation(n)] - new[rng.permutation(n)])
+    return new
 
 
 def _share_information(

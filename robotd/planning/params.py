@@ -150,7 +150,12 @@ class LocalPlannerParams(_Params):
     refine: bool = True
     segments: int = Field(1, ge=1, le=3, description="commands in the refined sequence (1 = a single (v, ω))")
     mpa: MPAParams = MPAParams(population=16, iterations=4)
-    lean: bool = Field(True, description="one population evaluation per MPA iteration (False: the reference code's two)")
+    lean: bool = Field(True, description="per-step refinement: one population evaluation per MPA iteration (False: the reference code's two)")
+    receding: bool = Field(
+        True,
+        description="one MPA iteration per control cycle on a population carried over cycles, scored in the same "
+        "vectorised evaluation as the grid (False: a whole MPA run per step)",
+    )
     lookahead: float = Field(1.0, gt=0, description="carrot distance along the global path [m]")
     track_gain: float = Field(0.6, ge=0, description="K of eq 14's tracking term: yaw rate per saturated error [rad/s]")
     track_saturation: float = Field(0.2, gt=0, description="1/μ of eq 14: the lateral error where sat() saturates [m]")

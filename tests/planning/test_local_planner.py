@@ -26,7 +26,9 @@ def test_the_refinement_beats_the_best_grid_command():
     pose = np.array([0.0, 0.0, 0.0])
     prev = (0.337, 0.031)
     obstacles = ObstacleSet.circles([[3.0, 1.6]], [0.3])
-    refined = _planner(True).plan(pose, 0.337, 0.031, obstacles, _target(), prev, np.random.default_rng(1))
+    lp, rng = _planner(True), np.random.default_rng(1)
+    for _ in range(8):  # receding: one MPA iteration per control cycle, the population carried over
+        refined = lp.plan(pose, 0.337, 0.031, obstacles, _target(), prev, rng)
     grid = _planner(False).plan(pose, 0.337, 0.031, obstacles, _target(), prev, np.random.default_rng(1))
     assert refined.refined and not grid.refined
     assert refined.score > grid.score + 1e-4
@@ -41,11 +43,21 @@ def test_the_refinement_beats_the_best_grid_command():
 def test_the_refined_command_is_admissible_and_its_trajectory_is_its_own():
     pose = np.array([0.0, 0.0, 0.0])
     obstacles = ObstacleSet.circles([[2.0, 0.5]], [0.4])
-    lp = _planner(True)
-    res = lp.plan(pose, 0.4, 0.0, obstacles, _target(), (0.4, 0.0), np.random.default_rng(2))
+    lp, rng = _planner(True), np.random.default_rng(2)
+    for _ in range(6):
+        res = lp.plan(pose, 0.4, 0.0, obstacles, _target(), (0.4, 0.0), rng)
     ev = evaluate_rollouts(pose, np.array([[res.v, res.omega]]), lp._local_obstacles(pose, obstacles), lp.robot, lp.dwa)
     assert ev.admissible[0]
     np.testing.assert_allclose(res.trajectory, ev.poses[0])
+
+
+def test_the_per_step_refinement_beats_the_best_grid_command_too():
+    pose, prev = np.array([0.0, 0.0, 0.0]), (0.337, 0.031)
+    params = LocalPlannerParams(refine=True, receding=False)
+    lp = LocalPlanner("dwa-impa", RobotParams(), DWAParams(), params, ClassicDWAParams())
+    refined = lp.plan(pose, 0.337, 0.031, ObstacleSet.empty(), _target(), prev, np.random.default_rng(1))
+    grid = _planner(False).plan(pose, 0.337, 0.031, ObstacleSet.empty(), _target(), prev, np.random.default_rng(1))
+    assert refined.refined and refined.score > grid.score + 1e-4
 
 
 def test_lean_mpa_costs_one_population_evaluation_per_iteration_with_a_known_start():
