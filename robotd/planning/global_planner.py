@@ -179,6 +179,7 @@ class GlobalPlanner:
                 fads=prm.mpa.fads,
                 p=prm.mpa.p,
                 rng=rng,
+                lean=prm.mpa.lean,
                 initial=np.concatenate(
                     [
                         np.array(seeds if attempt == 0 else seeds[-1:]),

@@ -108,6 +108,7 @@ class MPAParams(_Params):
     iterations: int = Field(60, ge=1)
     fads: float = Field(0.1, ge=0, le=1, description="FADs probability (0.2 in the reference code)")
     p: float = Field(0.5, gt=0, description="step size control factor P")
+    lean: bool = Field(False, description="one population evaluation per iteration instead of the reference code's two")
 
 
 class GlobalPlannerParams(_Params):

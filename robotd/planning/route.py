@@ -27,6 +27,10 @@ from scipy.sparse.csgraph import dijkstra
 from .clearance_map import ClearanceMap
 from .obstacles import FloatArray
 
+_PROXIMITY_H = 0.8  # pseudo distance below which a lattice step costs more (the planner's d0)
+_PROXIMITY_WEIGHT = 2.0  # a step along a wall costs up to 1 + this times its length
+_SIGHT_H = 0.5  # a shortcut keeps at least this pseudo distance, or what its ends have if less
+
 
 class RouteStatus(StrEnum):
     FOUND = "found"
@@ -88,6 +92,7 @@ def _search(cmap: ClearanceMap, start, goal, lo, hi, stride: int, snap: float) -
     cells = np.flatnonzero(comp.ravel())
     ids.ravel()[cells] = np.arange(len(cells))
     jj, ii = np.divmod(cells, nx)
+    penalty = 1.0 + _PROXIMITY_WEIGHT * np.clip(1.0 - vals / _PROXIMITY_H, 0.0, 1.0)
     rows, cols, wts = [], [], []
     for dj, di in ((0, 1), (1, 0), (1, 1), (1, -1)):
         tj, ti = jj + dj, ii + di
@@ -97,7 +102,10 @@ def _search(cmap: ClearanceMap, start, goal, lo, hi, stride: int, snap: float) -
             ok[ok] = comp[tj[ok], ii[ok]] & comp[jj[ok], ti[ok]]
         rows.append(ids[jj[ok], ii[ok]])
         cols.append(ids[tj[ok], ti[ok]])
-        wts.append(np.full(int(ok.sum()), res * (np.sqrt(2.0) if dj and di else 1.0)))
+        # length times the mean proximity penalty of the two cells: the route keeps off walls
+        # where it can (the middle of corridors and doors), which leaves the B-spline room
+        pen = 0.5 * (penalty[jj[ok], ii[ok]] + penalty[tj[ok], ti[ok]])
+        wts.append(pen * res * (np.sqrt(2.0) if dj and di else 1.0))
     r, c, w = np.concatenate(rows), np.concatenate(cols), np.concatenate(wts)
     graph = coo_matrix((np.concatenate([w, w]), (np.concatenate([r, c]), np.concatenate([c, r]))), shape=(len(cells),) * 2).tocsr()
     src, dst = int(ids[s_cell]), int(ids[g_cell])
@@ -133,9 +141,12 @@ def _nearest_free(free: np.ndarray, xs: FloatArray, ys: FloatArray, p: FloatArra
 
 
 def _visible(cmap: ClearanceMap, a: FloatArray, b: FloatArray, step: float) -> bool:
+    """Whether the segment a-b keeps _SIGHT_H of pseudo distance (or the lower of its ends' own)."""
     n = max(2, int(np.ceil(np.linalg.norm(b - a) / step)) + 1)
     t = np.linspace(0.0, 1.0, n)[:, None]
-    return bool(np.all(cmap.lookup(a + t * (b - a)) >= 0.0))
+    h = cmap.lookup(a + t * (b - a))
+    need = max(0.0, min(_SIGHT_H, float(h[0]), float(h[-1])))
+    return bool(np.all(h >= need))
 
 
 def _string_pull(pts: FloatArray, cmap: ClearanceMap, res: float) -> FloatArray:
