@@ -10,7 +10,7 @@ import argparse
 import importlib
 import sys
 
-SUBCOMMANDS = ("optimizer", "timing", "nav", "perception_accuracy", "ablation", "reaction")
+SUBCOMMANDS = ("optimizer", "timing", "nav", "perception_accuracy", "ablation", "reaction", "mpa_budget")
 
 
 def build_parser() -> argparse.ArgumentParser:
