@@ -140,10 +140,21 @@ def test_improved_adds_one_evaluation_per_iteration_in_the_first_third():
     assert res.evaluations == 6 * len(calls)
 
 
-@pytest.mark.parametrize("f, bound, limit", [(sphere, 100.0, 1e-22), (rastrigin, 5.12, 1e-8), (ackley, 32.0, 1e-12)],
+@pytest.mark.parametrize("f, bound, limit", [(sphere, 100.0, 1e-18), (rastrigin, 5.12, 1e-8), (ackley, 32.0, 1e-9)],
                          ids=["sphere", "rastrigin", "ackley"])
-def test_improved_converges_further_than_the_reference_range(f, bound, limit):
-    assert np.mean(reference_run(f, bound, variant="improved")) < limit
+def test_improved_reaches_the_reference_range_at_the_reference_budget(f, bound, limit):
+    """At equal numbers of fitness evaluations (not equal iterations: eq 22 adds an evaluated
+    step in the first third, 7/3 population evaluations per iteration instead of 2), the improved
+    variant still reaches the reference's range. Whether it converges further is measured, not
+    asserted (robotd-bench mpa-budget): at equal budget it does not."""
+    lo, hi = -bound * np.ones(DIM), bound * np.ones(DIM)
+    iterations = int(ITERS * 2 / (7 / 3))
+    runs = [
+        minimize(f, lo, hi, population=AGENTS, iterations=iterations, variant="improved", fads=0.2, rng=np.random.default_rng(s))
+        for s in range(3)
+    ]
+    assert all(r.evaluations <= 2 * ITERS * AGENTS + AGENTS for r in runs)
+    assert np.mean([r.best_f for r in runs]) < limit
 
 
 def test_improved_variant_runs_and_converges():
