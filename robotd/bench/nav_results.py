@@ -23,9 +23,10 @@ import subprocess
 import sys
 import time
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -43,6 +44,9 @@ from .nav_report import markdown_table, mean_std
 PAPER_ENVS = ("env1", "env2", "env3")
 OTHER_SCENARIOS = ("u_trap", "u_trap_deep", "narrow_passage", "moving_crossing", "unreachable")
 MUST_SUCCEED = ("env1", "env2", "env3", "u_trap", "narrow_passage")
+# issue 9: buildings (dwa-impa only: the other planners time out in them, which costs minutes and says nothing new)
+STRUCTURED = ("maze", "rooms", "spiral", "dead_end", "warehouse", "fast_crossers", "maze_sealed")
+STRUCTURED_SENSORS = ("rooms", "dead_end", "warehouse")
 PAPER_TABLE2_METHOD = {10: 1.2, 20: 1.0, 30: 1.3, 40: 1.5, 50: 1.1, 60: 1.2, 70: 1.1, 80: 1.2, 90: 1.3, 100: 1.5}
 PAPER_TABLE3_METHOD = {
     10: "0.87 ± 0.12", 20: "0.82 ± 0.10", 30: "0.91 ± 0.14", 40: "0.95 ± 0.15", 50: "0.88 ± 0.11",
@@ -64,16 +68,20 @@ class Plan:
     table3_seeds: int = 1
     jobs: int = field(default_factory=lambda: os.cpu_count() or 1)
     scenarios: Sequence[str] = PAPER_ENVS + OTHER_SCENARIOS
-    sensor_scenarios: Sequence[str] = PAPER_ENVS + ("moving_crossing",)
+    sensor_scenarios: Sequence[str] = (*PAPER_ENVS, "moving_crossing")
     sensor_seeds: int = 2
     accuracy_seeds: int = 2
+    structured: Sequence[str] = STRUCTURED
+    structured_sensors: Sequence[str] = STRUCTURED_SENSORS
+    structured_seeds: int = 2
 
     @staticmethod
-    def quick(jobs: int) -> "Plan":
+    def quick(jobs: int) -> Plan:
         return Plan(
             seeds=1, random_fields=1, mpa_runs=4, table2_iterations=(10, 60), table2_seeds=1,
             table3_iterations=(20,), table3_seeds=1, jobs=jobs, scenarios=("env1", "u_trap", "unreachable"),
             sensor_scenarios=("env1",), sensor_seeds=1, accuracy_seeds=1,
+            structured=("dead_end", "maze_sealed"), structured_sensors=("dead_end",), structured_seeds=1,
         )
 
 
@@ -117,6 +125,16 @@ def run_all(plan: Plan, progress: bool = True) -> dict[str, Any]:
     )
     accuracy = perception_accuracy.summarise(perception_accuracy.run(shapes=("circle",), seeds=plan.accuracy_seeds))
     t_sensors = time.perf_counter() - t4
+
+    t5 = time.perf_counter()
+    structured_scenarios = [load_scenario(n) for n in plan.structured]
+    structured = run_benchmark(structured_scenarios, ["dwa-impa"], range(plan.structured_seeds), jobs=plan.jobs,
+                               progress=progress, record_trajectory=False)["runs"]
+    structured_sensors = run_benchmark(
+        [load_scenario(n) for n in plan.structured_sensors], ["dwa-impa"], range(plan.structured_seeds),
+        perception="sensors", jobs=plan.jobs, progress=progress, record_trajectory=False,
+    )["runs"]
+    t_structured = time.perf_counter() - t5
     return {
         "main": main,
         "table2": table2,
@@ -124,8 +142,10 @@ def run_all(plan: Plan, progress: bool = True) -> dict[str, Any]:
         "study": study,
         "sensors": sensors["runs"],
         "accuracy": accuracy,
+        "structured": structured,
+        "structured_sensors": structured_sensors,
         "walls": {"closed loop": t_main, "table 2": t_table2, "table 3": t_table3, "MPA study": t_study,
-                  "sensors": t_sensors, "total": time.perf_counter() - t0},
+                  "sensors": t_sensors, "structured worlds": t_structured, "total": time.perf_counter() - t0},
         "load": {"start": list(load_start), "end": list(os.getloadavg())},
         "plan": asdict(plan),
         "commit": commit,
@@ -320,6 +340,41 @@ def sensors_section(sensor_runs: Sequence[dict[str, Any]], ideal_runs: Sequence[
          "min clearance [m]", "step p50 [ms]"], rows)
 
 
+def structured_section(ideal: Sequence[dict[str, Any]], sensors: Sequence[dict[str, Any]]) -> str:
+    """Buildings (issue 9): every reachable one reached, no collision, path <= 1.05 x the reference
+    (1.10 with sensors), the sealed goal reported unreachable within 1 s without driving."""
+    rows, target_rows = [], []
+    for mode, pool in (("ideal", ideal), ("sensors", sensors)):
+        limit = 1.05 if mode == "ideal" else 1.10
+        for name in sorted({r["scenario"] for r in pool}):
+            rs = [r for r in pool if r["scenario"] == name and r["status"] != "error"]
+            errors = [r for r in pool if r["scenario"] == name and r["status"] == "error"]
+            reached = [r for r in rs if r["status"] == "reached"]
+            statuses = ", ".join(f"{k} {v}" for k, v in sorted(Counter(r["status"] for r in rs + errors).items()))
+            ratios = [r["path_ratio"] for r in reached if r.get("path_ratio") is not None]
+            clear = _vals(rs, "min_clearance_m")
+            rows.append([
+                name, mode, f"{len(reached)}/{len(rs) + len(errors)}", str(sum(r["collision"] for r in rs)), statuses,
+                _fmt(max(ratios) if ratios else None, 3), mean_std(reached, "time_to_goal_s", 1),
+                _fmt(float(clear.min()) if clear.size else None, 3), mean_std(rs, "control_error_m", 3),
+            ])
+            expect = rs[0]["expect"] if rs else "reachable"
+            if expect == "unreachable":
+                fast = [r for r in rs if r["status"] == "unreachable" and r["sim_time_s"] <= 1.0 and r["path_length_m"] < 0.05]
+                target_rows.append([f"{name} ({mode}): unreachable within 1 s, not driving", f"{len(fast)}/{len(rs) + len(errors)}",
+                                    _met(len(fast) == len(rs) + len(errors))])
+            else:
+                ok = len(reached) == len(rs) + len(errors) and not any(r["collision"] for r in rs)
+                target_rows.append([f"{name} ({mode}): reached, no collision", f"{len(reached)}/{len(rs) + len(errors)}", _met(ok)])
+                if ratios and name != "fast_crossers":
+                    target_rows.append([f"{name} ({mode}): path <= {limit:.2f} x reference", f"max {max(ratios):.3f}",
+                                        _met(max(ratios) <= limit)])
+    table = markdown_table(
+        ["scenario", "perception", "reached", "collisions", "outcomes", "path / reference (max)", "time to goal [s]",
+         "min clearance [m]", "control error RMS [m]"], rows)
+    return table + "\n\n" + markdown_table(["target (issue 9)", "measured", ""], target_rows)
+
+
 def accuracy_section(rows: Sequence[dict[str, Any]]) -> str:
     near = [r for r in rows if r["range_m"] <= 4.0 and not math.isnan(r["centre_err_mean_m"])]
     worst = max((r["centre_err_mean_m"] for r in near), default=math.nan)
@@ -377,7 +432,7 @@ def control_error_time_figure(runs: Sequence[dict[str, Any]], envs: Sequence[str
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(len(envs), 1, figsize=(7, 2.2 * len(envs)), sharex=True, squeeze=False)
-    for ax, env in zip(axes[:, 0], envs):
+    for ax, env in zip(axes[:, 0], envs, strict=True):
         for planner in ("dwa-mpa", "dwa-impa"):
             r = next((r for r in runs if r["scenario"] == env and r["planner"] == planner and r["seed"] == 0), None)
             if r is None or not r.get("path_error_m"):
@@ -500,6 +555,20 @@ def document(result: dict[str, Any], figs: dict[str, Path], docs: Path, command:
             "full table with square prisms):",
             "",
             accuracy_section(result["accuracy"]),
+            "",
+        ]
+    if result.get("structured"):
+        parts += [
+            "## Structured worlds: mazes, rooms, corridors (issue 9)",
+            "",
+            "`dwa-impa` only (the other planners time out in these worlds), "
+            f"{result['plan'].get('structured_seeds', 2)} seeds, ideal perception and, on "
+            f"{', '.join(result['plan'].get('structured_sensors', []))}, the simulated sensors (unknown space counts as free: "
+            "the robot re-plans as walls come into view). The route layer (robotd/planning/route.py) supplies the "
+            "topology; the MPA optimises the B-spline path inside it. fast_crossers: six discs crossing at "
+            "0.45-0.5 m/s; its path ratio is not a target (the robot waits for and dodges the crossers).",
+            "",
+            structured_section(result["structured"], result.get("structured_sensors", [])),
             "",
         ]
     for name in OTHER_SCENARIOS:
