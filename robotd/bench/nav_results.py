@@ -84,6 +84,14 @@ class Plan:
             structured=("dead_end", "maze_sealed"), structured_sensors=("dead_end",), structured_seeds=1,
         )
 
+    @staticmethod
+    def reduced(jobs: int) -> Plan:
+        """Every section, fewer seeds and sweeps (a shared, loaded machine)."""
+        return Plan(
+            seeds=1, random_fields=3, mpa_runs=10, table2_iterations=(10, 50, 100), table2_seeds=2,
+            table3_iterations=(20, 60), table3_seeds=1, jobs=jobs, sensor_seeds=1, accuracy_seeds=1, structured_seeds=1,
+        )
+
 
 # ---------------------------------------------------------------------------------------------- runs
 def run_all(plan: Plan, progress: bool = True) -> dict[str, Any]:
@@ -592,6 +600,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--mpa-runs", type=int, help="plans per variant in the MPA study (default 50)")
     ap.add_argument("--random-fields", type=int, help="random fields in the closed loop (default 10)")
     ap.add_argument("--quick", action="store_true", help="a tiny run to check the pipeline")
+    ap.add_argument("--reduced", action="store_true", help="every section with fewer seeds and sweeps")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
     words = argv if argv is not None else sys.argv[1:]
@@ -599,7 +608,7 @@ def main(argv: list[str] | None = None) -> int:
         result = from_raw(json.loads(args.from_raw.read_text()))
         command = result.get("command", "scripts/results")
     else:
-        plan = Plan.quick(args.jobs) if args.quick else Plan(jobs=args.jobs)
+        plan = Plan.quick(args.jobs) if args.quick else Plan.reduced(args.jobs) if args.reduced else Plan(jobs=args.jobs)
         for attr, val in (("seeds", args.seeds), ("mpa_runs", args.mpa_runs), ("random_fields", args.random_fields)):
             if val is not None:
                 setattr(plan, attr, val)
