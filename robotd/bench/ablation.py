@@ -18,8 +18,8 @@ from .report import table
 
 VARIANTS: dict[str, dict[str, Any]] = {
     "off": {"local": {"refine": False}},
-    "receding (default)": {"local": {"refine": True, "receding": True}},
-    "per step, lean, 4 iterations": {"local": {"refine": True, "receding": False, "lean": True}},
+    "receding": {"local": {"refine": True, "receding": True}},
+    "per step, lean, 4 iterations (default)": {"local": {"refine": True, "receding": False, "lean": True}},
     "per step, reference loop": {"local": {"refine": True, "receding": False, "lean": False}},
 }
 

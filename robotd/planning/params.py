@@ -153,7 +153,7 @@ class LocalPlannerParams(_Params):
     mpa: MPAParams = MPAParams(population=16, iterations=4)
     lean: bool = Field(True, description="per-step refinement: one population evaluation per MPA iteration (False: the reference code's two)")
     receding: bool = Field(
-        True,
+        False,
         description="one MPA iteration per control cycle on a population carried over cycles, scored in the same "
         "vectorised evaluation as the grid (False: a whole MPA run per step)",
     )

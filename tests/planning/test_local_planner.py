@@ -10,8 +10,9 @@ from robotd.planning.obstacles import ObstacleSet
 from robotd.planning.params import ClassicDWAParams, DWAParams, LocalPlannerParams, RobotParams
 
 
-def _planner(refine: bool) -> LocalPlanner:
-    return LocalPlanner("dwa-impa", RobotParams(), DWAParams(), LocalPlannerParams(refine=refine), ClassicDWAParams())
+def _planner(refine: bool, receding: bool = True) -> LocalPlanner:
+    params = LocalPlannerParams(refine=refine, receding=receding)
+    return LocalPlanner("dwa-impa", RobotParams(), DWAParams(), params, ClassicDWAParams())
 
 
 def _target() -> PathTarget:
