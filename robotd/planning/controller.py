@@ -25,6 +25,7 @@ from .path_blocked import BlockedCheck, static_rows
 from .plan_runner import InlineRunner, PlanRequest, PlanRunner
 from .safety_filter import SafetyFilter, brake
 from .types import Command, Diagnostics, Goal, Observation
+from .variants import variant as planner_variant
 
 _PATH_SPACING = 0.1  # m, vertex spacing of the tracked path
 
@@ -36,8 +37,8 @@ class Controller:
         self.params = params or ControllerParams()
         p = self.params
         self.runner = runner or InlineRunner()
-        variant = "original" if p.planner == "dwa-mpa" else "improved"
-        gp = p.global_planner.model_copy(update={"mpa": p.global_planner.mpa.model_copy(update={"variant": variant})})
+        self.spec = planner_variant(p.planner)
+        gp = p.global_planner.model_copy(update={"mpa": p.global_planner.mpa.model_copy(update={"variant": self.spec.mpa})})
         self.global_planner = GlobalPlanner(gp, p.robot)
         self.local_planner = LocalPlanner(p.planner, p.robot, p.dwa, p.local, p.classic)
         self.safety = SafetyFilter(p.safety, p.robot, p.control_period)
@@ -97,7 +98,7 @@ class Controller:
         if self.unreachable_reason and not self._map_changed(obs.obstacles):
             return self._finish(self._brake_command(diag, self.unreachable_reason), t0, "unreachable", diag)
 
-        if p.planner == "classic-dwa":
+        if not self.spec.global_path:
             target = self._straight_target(pose, dist_goal)
         else:
             self._manage_global_plan(obs, pose, diag)
@@ -121,8 +122,9 @@ class Controller:
         diag.dwa_candidates, diag.dwa_admissible, diag.best_score = local.candidates, local.admissible, local.score
         diag.local_trajectory = local.trajectory
         diag.extra["refined"] = local.refined
+        diag.extra["critics"] = local.critics
         omega = local.omega
-        if p.planner != "classic-dwa" and not local.evasive:
+        if self.spec.track and not local.evasive:
             omega = self._track(pose, local.v, local.omega, w_c)
         u_ref = twist_to_wheels(local.v, omega, p.robot.half_track)
         if local.evasive:

@@ -8,11 +8,13 @@ Scores are maximised; inadmissible candidates (Va, eq 10) score -inf.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from . import path as pathlib
+from .critics import CriticContext, paper_critics
+from .critics import evaluate as evaluate_critics
 from .dynamic_window import (
     RolloutEvaluation,
     Window,
@@ -25,6 +27,7 @@ from .kinematics import wrap_angle
 from .mpa import lean_move, minimize
 from .obstacles import FloatArray, ObstacleSet, near
 from .params import ClassicDWAParams, DWAParams, LocalPlannerParams, RobotParams
+from .variants import variant as planner_variant
 
 _INADMISSIBLE_COST = 1e6
 
@@ -55,6 +58,7 @@ class LocalPlan:
     admissible: int
     refined: bool
     evasive: bool = False  # no admissible candidate: the one that collides last was chosen
+    critics: dict[str, float] = field(default_factory=dict)  # the chosen command's weighted critic scores
 
 
 class LocalPlanner:
@@ -69,14 +73,16 @@ class LocalPlanner:
         local: LocalPlannerParams,
         classic: ClassicDWAParams,
     ):
-        if planner not in ("classic-dwa", "dwa-mpa", "dwa-impa"):
-            raise ValueError(f"unknown planner {planner!r}")
+        self.spec = planner_variant(planner)
         self.planner = planner
         self.robot = robot
         self.dwa = dwa
         self.local = local
         self.classic = classic
-        self.variant = "original" if planner == "dwa-mpa" else "improved"
+        self.variant = self.spec.mpa
+        self.critics = paper_critics(dwa)
+        self.last_critic_scores: dict[str, FloatArray] = {}
+        self._refined_critics: dict[str, float] = {}
         self._warm: FloatArray | None = None  # last refined (v, ω), a seed of the next refinement
         self._pop: FloatArray | None = None  # receding MPA: the population (N, 2) carried over cycles
         self._pop_score: FloatArray = np.zeros(0)
@@ -99,7 +105,7 @@ class LocalPlanner:
         grid = sample_window(window, robot, dwa, v_c, omega_c)
         if len(grid) == 0:  # wheel limits exclude the whole window: take its slowest corner
             grid = np.array([[window.v_lo, float(np.clip(0.0, window.w_lo, window.w_hi))]])
-        refine = self.planner != "classic-dwa" and self.local.refine
+        refine = self.spec.refine and self.local.refine
         receding = refine and self.local.receding and self.local.segments == 1
         candidates, old, moved = grid, None, None
         if receding and self._pop is not None:
@@ -117,10 +123,11 @@ class LocalPlanner:
             self._warm = None
         # one vectorised evaluation: the grid and, receding, the MPA population and its move
         ev = evaluate_rollouts(pose, candidates, local_obs, robot, dwa)
-        if self.planner == "classic-dwa":
+        if self.spec.objective == "classic":
             scores = self._score_classic(ev, target.goal)
         else:
             scores = self._score_paper(ev, target, prev, window)
+        parts = self.last_critic_scores if self.spec.objective == "paper" else {}
         if len(candidates) > len(grid):
             scores[len(grid):] = np.where(within_wheel_limits(candidates[len(grid):, 0], candidates[len(grid):, 1], robot),
                                           scores[len(grid):], -np.inf)
@@ -135,11 +142,13 @@ class LocalPlanner:
         v, w, score = float(candidates[best, 0]), float(candidates[best, 1]), float(scores[best])
         traj = ev.poses[best]
         refined = best >= len(grid) and receding
+        critic_scores = {k: float(x[best]) for k, x in parts.items()}
         if refine and not receding:
             v, w, score, traj, refined = self._refine(pose, window, local_obs, target, prev, candidates, scores, rng, (v, w, score, traj))
             if refined:
                 self._warm = np.array([v, w])
-        return LocalPlan(v, w, score, traj, len(grid), int(ev.admissible[: len(grid)].sum()), refined)
+                critic_scores = self._refined_critics
+        return LocalPlan(v, w, score, traj, len(grid), int(ev.admissible[: len(grid)].sum()), refined, critics=critic_scores)
 
     def _update_population(self, grid: FloatArray, scores: FloatArray, old: FloatArray | None, moved: FloatArray | None) -> None:
         """Receding MPA: marine memory between the population and its move (both scored in this
@@ -176,33 +185,13 @@ class LocalPlanner:
     def _score_paper(
         self, ev: RolloutEvaluation, target: PathTarget, prev: tuple[float, float], window: Window
     ) -> FloatArray:
-        dwa, robot = self.dwa, self.robot
-        u = ev.controls if ev.controls.ndim == 2 else ev.controls[:, 0, :]
-        v, w = u[:, 0], u[:, 1]
-        xy = ev.poses[..., :2]
+        """The critics' weighted sum (robotd.planning.critics); the per-critic scores of this
+        evaluation are kept in `self.last_critic_scores`."""
         index = target.index if target.index is not None else pathlib.PathIndex.build(target.path, target.s)
-        proj = index.project(xy)
-        # distance to the path, weighted towards the near future
-        decay = np.exp(-ev.times / 0.8)
-        path_dist = (proj.distance * decay).sum(axis=1) / decay.sum()
-        progress = (proj.s[:, -1] - target.s_robot) / (robot.v_max * dwa.horizon)
-        heading = np.abs(wrap_angle(ev.poses[:, -1, 2] - proj.heading[:, -1])) / math.pi
-        clearance = np.clip(ev.clearance, 0.0, dwa.clearance_cap) / dwa.clearance_cap
-        colliding = np.isfinite(ev.t_collision)
-        clearance = np.where(colliding, -(1.0 - ev.t_collision / dwa.horizon), clearance)
-        # slow down to stop at the goal: v_des = sqrt(2 b d)
-        v_des = min(robot.v_max, math.sqrt(2.0 * 0.5 * robot.decel_max * max(target.goal_distance, 0.0)))
-        speed = 1.0 - np.abs(v - v_des) / robot.v_max
-        smooth = np.abs(v - prev[0]) / robot.v_max + np.abs(w - prev[1]) / robot.omega_max
-        score = (
-            -dwa.w_path * path_dist / 0.5
-            + dwa.w_progress * progress
-            - dwa.w_heading * heading
-            + dwa.w_clearance * clearance
-            + dwa.w_speed * speed
-            - dwa.w_smooth * smooth
-        )
-        return np.where(ev.admissible, score, -np.inf)
+        ctx = CriticContext(ev, index, target.s_robot, target.goal_distance, prev, self.robot, self.dwa)
+        scores, parts = evaluate_critics(self.critics, ctx)
+        self.last_critic_scores = parts
+        return scores
 
     # ------------------------------------------------------------------ textbook DWA
     def _score_classic(self, ev: RolloutEvaluation, goal: FloatArray) -> FloatArray:
@@ -253,6 +242,7 @@ class LocalPlanner:
             i = int(np.argmax(sc))
             if sc[i] > best["score"]:
                 best["score"], best["poses"] = float(sc[i]), ev.poses[i]
+                self._refined_critics = {k: float(x[i]) for k, x in self.last_critic_scores.items()}
             return np.where(np.isfinite(sc), -sc, _INADMISSIBLE_COST)
 
         n = lp.mpa.population

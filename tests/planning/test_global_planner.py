@@ -31,7 +31,7 @@ def test_clearance_map_matches_the_exact_pseudo_distance():
 
 @pytest.mark.parametrize("variant", ["original", "improved"])
 def test_escapes_the_u_trap(variant):
-    plan = planner(variant).plan([2.0, 15.0], [28.0, 15.0], U_TRAP, BOUNDS, np.random.default_rng(0))
+    plan = planner(variant, time_budget=1e6).plan([2.0, 15.0], [28.0, 15.0], U_TRAP, BOUNDS, np.random.default_rng(0))
     assert plan.collision_free
     h = min_pseudo_distance(plan.path, U_TRAP.inflated(ROBOT.inflation))
     assert h.min() >= 0

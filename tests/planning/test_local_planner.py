@@ -1,6 +1,7 @@
 """The local planner's MPA refinement: it must find what the grid cannot, and cost only its iterations."""
 
 import numpy as np
+import pytest
 
 from robotd.planning import path as pathlib
 from robotd.planning.dynamic_window import dynamic_window, evaluate_rollouts, sample_window
@@ -81,3 +82,38 @@ def test_lean_mpa_still_converges():
     res = minimize(lambda x: (x**2).sum(axis=1), -10 * np.ones(5), 10 * np.ones(5), population=20, iterations=200,
                    lean=True, rng=np.random.default_rng(0))
     assert res.best_f < 1e-6
+
+
+def test_the_critics_sum_to_the_papers_objective_and_explain_the_choice():
+    import math
+
+    from robotd.planning.kinematics import wrap_angle
+
+    lp, target = _planner(False), _target()
+    robot, dwa = lp.robot, lp.dwa
+    pose, prev = np.array([0.0, 0.1, 0.05]), (0.3, 0.02)
+    window = dynamic_window(0.3, 0.02, robot, dwa.window_time)
+    cands = sample_window(window, robot, dwa, 0.3, 0.02)
+    obstacles = ObstacleSet.circles([[2.5, 0.4]], 0.3).inflated(robot.inflation)
+    ev = evaluate_rollouts(pose, cands, obstacles, robot, dwa)
+    got = lp._score_paper(ev, target, prev, window)
+    # the objective written out as one expression (its form before the critics)
+    proj = pathlib.project(ev.poses[..., :2], target.path, target.s)
+    decay = np.exp(-ev.times / 0.8)
+    v, w = cands[:, 0], cands[:, 1]
+    clear = np.clip(ev.clearance, 0, dwa.clearance_cap) / dwa.clearance_cap
+    clear = np.where(np.isfinite(ev.t_collision), -(1 - ev.t_collision / dwa.horizon), clear)
+    v_des = min(robot.v_max, math.sqrt(2 * 0.5 * robot.decel_max * target.goal_distance))
+    want = (
+        -dwa.w_path * (proj.distance * decay).sum(axis=1) / decay.sum() / 0.5
+        + dwa.w_progress * (proj.s[:, -1] - target.s_robot) / (robot.v_max * dwa.horizon)
+        - dwa.w_heading * np.abs(wrap_angle(ev.poses[:, -1, 2] - proj.heading[:, -1])) / math.pi
+        + dwa.w_clearance * clear
+        + dwa.w_speed * (1 - np.abs(v - v_des) / robot.v_max)
+        - dwa.w_smooth * (np.abs(v - prev[0]) / robot.v_max + np.abs(w - prev[1]) / robot.omega_max)
+    )
+    want = np.where(ev.admissible, want, -np.inf)
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    chosen = lp.plan(pose, 0.3, 0.02, ObstacleSet.circles([[2.5, 0.4]], 0.3), target, prev, np.random.default_rng(0))
+    assert set(chosen.critics) == {"path_distance", "progress", "heading", "clearance", "speed", "smoothness"}
+    assert sum(chosen.critics.values()) == pytest.approx(chosen.score)
