@@ -24,7 +24,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
 }
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("ablation", help="the local MPA refinement on/off: what it buys per millisecond")
     p.add_argument("--scenario", action="append", help="shipped name or TOML path (default env1, env2, env3)")
     p.add_argument("--seeds", type=int, default=2)

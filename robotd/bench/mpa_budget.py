@@ -25,14 +25,14 @@ import numpy as np
 from firmware_sim.world import World
 from firmware_sim.world.scenario import load_scenario
 from robotd.planning.global_planner import GlobalPlanner
-from robotd.planning.mpa import minimize
+from robotd.planning.mpa import Variant, minimize
 from robotd.planning.params import GlobalPlannerParams, RobotParams
 
 from .functions import FUNCTIONS
 from .nav_mpa_study import iterations_to_converge
 from .report import table
 
-VARIANTS = {  # name: (variant, lean, population evaluations per iteration)
+VARIANTS: dict[str, tuple[Variant, bool, float]] = {  # name: (variant, lean, population evaluations per iteration)
     "original": ("original", False, 2.0),
     "improved (eq 22 added)": ("improved", False, 7.0 / 3.0),
     "original, lean": ("original", True, 1.0),
@@ -53,7 +53,7 @@ def functions_study(budget: int, population: int, seeds: int, dim: int) -> list[
             best, evals = [], []
             for seed in range(seeds):
                 res = minimize(f, -bound * np.ones(dim), bound * np.ones(dim), population=population, iterations=it,
-                               variant=variant, lean=lean, fads=0.2, rng=np.random.default_rng(seed))  # type: ignore[arg-type]
+                               variant=variant, lean=lean, fads=0.2, rng=np.random.default_rng(seed))
                 best.append(float(res.best_f))
                 evals.append(res.evaluations)
             out.append({"function": fname, "variant": name, "iterations": it, "evaluations": int(np.mean(evals)),
@@ -93,7 +93,7 @@ def path_study(budget: int, seeds: int, scenarios: list[str]) -> list[dict[str, 
     return out
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("mpa-budget", help="MPA variants at equal numbers of fitness evaluations")
     p.add_argument("--budget", type=int, default=25000, help="fitness rows per run, benchmark functions")
     p.add_argument("--path-budget", type=int, default=5000, help="fitness rows per plan, path problem")

@@ -114,7 +114,7 @@ def run_case(gap: float, plans: str, async_delay: int, seed: int = 0) -> dict[st
             disc = ObstacleSet.circles(ahead[None], RADIUS)
             disc_shape = shapely.Point(ahead).buffer(RADIUS, quad_segs=32)
             appeared_step, v_at = step, cmd.v
-        if disc_shape is not None:
+        if disc_shape is not None and appeared_step is not None:
             min_clear = min(min_clear, float(shapely.Polygon(world.footprint()).distance(disc_shape)))
             if step - appeared_step >= 60:
                 break
@@ -129,7 +129,7 @@ def run_case(gap: float, plans: str, async_delay: int, seed: int = 0) -> dict[st
     }
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("reaction", help="a disc appears ahead of the robot at full speed: first response, contact")
     p.add_argument("--gap", type=float, action="append", help=f"default {GAPS}")
     p.add_argument("--async-delay", type=int, default=3, help="control periods an async plan takes (default 3)")

@@ -333,9 +333,11 @@ class Controller:
         if j0 >= len(s) - 1:
             j0 = len(s) - 2
         index = self._index.window(int(j0), max(j1, int(j0) + 2))
+        assert self.goal is not None
         return PathTarget(index.points, index.s, self.s_robot, self.goal.xy, dist_goal, index)
 
     def _straight_target(self, pose: FloatArray, dist_goal: float) -> PathTarget:
+        assert self.goal is not None
         line = np.stack([pose[:2], self.goal.xy])
         s = np.array([0.0, dist_goal])
         return PathTarget(line, s, 0.0, self.goal.xy, dist_goal, pathlib.PathIndex.build(line, s))

@@ -118,7 +118,7 @@ class LocalPlanner:
             candidates = np.concatenate([grid, old, moved])
         elif refine and not receding:
             warm = self._warm
-            if warm is not None and window.contains(*warm) and within_wheel_limits(*warm, robot):
+            if warm is not None and window.contains(warm[0], warm[1]) and within_wheel_limits(warm[0], warm[1], robot):
                 candidates = np.vstack([grid, warm])  # last cycle's refined command (warm start)
             self._warm = None
         # one vectorised evaluation: the grid and, receding, the MPA population and its move
