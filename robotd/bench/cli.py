@@ -12,7 +12,7 @@ import sys
 
 from robotd import __version__
 
-SUBCOMMANDS = ("optimizer", "timing", "nav", "perception_accuracy", "faults")
+SUBCOMMANDS = ("optimizer", "timing", "nav", "perception_accuracy", "faults", "ablation", "reaction", "mpa_budget")
 
 
 def build_parser() -> argparse.ArgumentParser:

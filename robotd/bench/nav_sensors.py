@@ -16,7 +16,6 @@ itself runs on odometry).
 from __future__ import annotations
 
 import cv2
-import numpy as np
 
 from firmware_sim.camera.renderer import CameraRenderer
 from firmware_sim.camera.twin import view_of

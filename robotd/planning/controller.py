@@ -16,14 +16,16 @@ import time
 import numpy as np
 
 from . import path as pathlib
-from .global_planner import GlobalPlan, GlobalPlanner
+from .global_planner import GlobalPlan, GlobalPlanner, PlanFailure
 from .kinematics import twist_to_wheels, wheels_to_twist, wrap_angle
 from .local_planner import LocalPlanner, PathTarget
-from .obstacles import FloatArray, ObstacleSet, min_pseudo_distance, near
+from .obstacles import FloatArray, ObstacleSet, near
 from .params import ControllerParams
+from .path_blocked import BlockedCheck, static_rows
 from .plan_runner import InlineRunner, PlanRequest, PlanRunner
 from .safety_filter import SafetyFilter, brake
 from .types import Command, Diagnostics, Goal, Observation
+from .variants import variant as planner_variant
 
 _PATH_SPACING = 0.1  # m, vertex spacing of the tracked path
 
@@ -35,13 +37,14 @@ class Controller:
         self.params = params or ControllerParams()
         p = self.params
         self.runner = runner or InlineRunner()
-        variant = "original" if p.planner == "dwa-mpa" else "improved"
-        gp = p.global_planner.model_copy(update={"mpa": p.global_planner.mpa.model_copy(update={"variant": variant})})
+        self.spec = planner_variant(p.planner)
+        gp = p.global_planner.model_copy(update={"mpa": p.global_planner.mpa.model_copy(update={"variant": self.spec.mpa})})
         self.global_planner = GlobalPlanner(gp, p.robot)
         self.local_planner = LocalPlanner(p.planner, p.robot, p.dwa, p.local, p.classic)
         self.safety = SafetyFilter(p.safety, p.robot, p.control_period)
         self.rng = np.random.default_rng(p.seed)
         self.bounds = ((p.workspace[0], p.workspace[1]), (p.workspace[2], p.workspace[3]))
+        self._blocked = BlockedCheck(p.robot.inflation)
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -52,6 +55,8 @@ class Controller:
         self.plan: GlobalPlan | None = None
         self._path = np.zeros((0, 2))
         self._s_path = np.zeros(0)
+        self._index = pathlib.PathIndex.build(np.zeros((2, 2)))
+        self._blocked.reset()
         self.s_robot = 0.0
         self._last_request_t = -math.inf
         self._plan_invalid = False
@@ -59,6 +64,8 @@ class Controller:
         self._failing_since = 0.0
         self._now = 0.0
         self.unreachable_reason = ""
+        self._unreachable_map: FloatArray | None = None
+        self._request_static: ObstacleSet | None = None
         self.u_prev = np.zeros(2)
         self.prev_twist = (0.0, 0.0)
         self._reached = False
@@ -88,10 +95,10 @@ class Controller:
         dist_goal = float(np.hypot(self.goal.x - pose[0], self.goal.y - pose[1]))
         if self._reached or dist_goal <= self.goal.tolerance:
             return self._at_goal(obs, pose, v_c, w_c, diag, t0)
-        if self.unreachable_reason:
+        if self.unreachable_reason and not self._map_changed(obs.obstacles):
             return self._finish(self._brake_command(diag, self.unreachable_reason), t0, "unreachable", diag)
 
-        if p.planner == "classic-dwa":
+        if not self.spec.global_path:
             target = self._straight_target(pose, dist_goal)
         else:
             self._manage_global_plan(obs, pose, diag)
@@ -115,13 +122,27 @@ class Controller:
         diag.dwa_candidates, diag.dwa_admissible, diag.best_score = local.candidates, local.admissible, local.score
         diag.local_trajectory = local.trajectory
         diag.extra["refined"] = local.refined
+        diag.extra["critics"] = local.critics
         omega = local.omega
-        if p.planner != "classic-dwa" and not local.evasive:
+        if self.spec.track and not local.evasive:
             omega = self._track(pose, local.v, local.omega, w_c)
         u_ref = twist_to_wheels(local.v, omega, p.robot.half_track)
         if local.evasive:
             diag.reason = "no admissible command in the dynamic window: evading"
         return self._finish(self._filtered(pose, u_ref, obs.obstacles, diag), t0, "navigating", diag)
+
+    def _map_changed(self, obstacles: ObstacleSet) -> bool:
+        """For a goal proven unreachable: True (and the verdict withdrawn) once the static
+        obstacles differ from the map the proof was made on (an obstacle moved away)."""
+        if self._unreachable_map is None:
+            return False
+        rows = static_rows(_static(obstacles, self.params.moving_speed))
+        if rows.shape == self._unreachable_map.shape and np.array_equal(rows, self._unreachable_map):
+            return False
+        self.unreachable_reason = ""
+        self._unreachable_map = None
+        self._last_request_t = -math.inf
+        return True
 
     # ------------------------------------------------------------------ goal handling
     def _set_goal(self, goal: Goal | None) -> None:
@@ -132,10 +153,13 @@ class Controller:
         self.plan = None
         self._path = np.zeros((0, 2))
         self._s_path = np.zeros(0)
+        self._index = pathlib.PathIndex.build(np.zeros((2, 2)))
+        self._blocked.reset()
         self.s_robot = 0.0
         self._last_request_t = -math.inf
         self.failures = 0
         self.unreachable_reason = ""
+        self._unreachable_map = None
         self._reached = False
 
     def _at_goal(self, obs: Observation, pose: FloatArray, v_c: float, w_c: float, diag: Diagnostics, t0: float) -> Command:
@@ -157,7 +181,7 @@ class Controller:
         k, width = p.local.track_gain, p.local.track_saturation
         if k <= 0 or len(self._path) < 2 or v <= 0.05:
             return omega
-        proj = pathlib.project(pose[:2], self._path, self._s_path)
+        proj = self._index.project(pose[:2])
         if float(proj.distance) > 2 * width:
             return omega  # far off (avoiding something): leave it to the planner
         a = pathlib.point_at(self._path, float(proj.s), self._s_path)
@@ -197,7 +221,7 @@ class Controller:
             diag.replan_ms = result.plan.wall_s * 1e3
             diag.extra["mpa_history"] = list(result.plan.history)
             if result.request.goal_id == self._goal_id:
-                self._adopt(result.plan, pose, result.request.reason)
+                diag.adopted_plan = self._adopt(result.plan, pose, result.request.reason)
 
         static = _static(obs.obstacles, p.moving_speed)
         reason = self._replan_reason(obs.t, pose, static)
@@ -215,14 +239,19 @@ class Controller:
                 runs=gp.first_plan_runs if self.plan is None else 1,
             )
             self._last_request_t = obs.t
-            if self.runner.submit(self.global_planner, request):
+            self._request_static = static
+            t_submit = time.perf_counter()
+            submitted = self.runner.submit(self.global_planner, request)
+            if isinstance(self.runner, InlineRunner):
+                diag.inline_plan_ms = (time.perf_counter() - t_submit) * 1e3
+            if submitted:
                 diag.extra["replan_reason"] = reason
                 result = self.runner.poll() if isinstance(self.runner, InlineRunner) else None
                 if result is not None:
                     diag.replanned = True
                     diag.replan_ms = result.plan.wall_s * 1e3
                     diag.extra["mpa_history"] = list(result.plan.history)
-                    self._adopt(result.plan, pose, reason)
+                    diag.adopted_plan = self._adopt(result.plan, pose, reason)
         diag.global_path = self._path
 
     def _replan_reason(self, t: float, pose: FloatArray, static: ObstacleSet) -> str:
@@ -234,7 +263,7 @@ class Controller:
         if self._plan_invalid or not self._remaining_path_free(static):
             self._plan_invalid = True
             return "obstacles block the path"
-        proj = pathlib.project(pose[:2], self._path, self._s_path)
+        proj = self._index.project(pose[:2])
         if float(proj.distance) > gp.replan_deviation:
             return "robot strayed from the path"
         if t - self._last_request_t >= gp.replan_period:
@@ -244,30 +273,33 @@ class Controller:
     def _remaining_path_free(self, static: ObstacleSet) -> bool:
         if len(static) == 0:
             return True
-        ahead = self._path[self._s_path >= self.s_robot + 0.3]
-        if len(ahead) == 0:
-            return True
-        exact = static.inflated(self.params.robot.inflation)
-        return bool(min_pseudo_distance(ahead, exact).min() >= 0.0)
+        ahead = self._path[int(np.searchsorted(self._s_path, self.s_robot + 0.3)) :]
+        return self._blocked.path_free(ahead, static)
 
-    def _adopt(self, plan: GlobalPlan, pose: FloatArray, reason: str = "") -> None:
+    def _adopt(self, plan: GlobalPlan, pose: FloatArray, reason: str = "") -> bool:
+        """Take the plan if it is collision-free (and, for a periodic re-plan, worth the change);
+        True if it became the path followed."""
         if plan.collision_free and reason == "periodic improvement" and self.plan is not None and not self._plan_invalid:
             remaining = float(self._s_path[-1]) - self.s_robot
             if plan.length > remaining - self.params.global_planner.improvement:
-                return  # not worth a change of path
+                return False  # not worth a change of path
         if plan.collision_free:
             self.plan = plan
             self._path = pathlib.resample(plan.path, _PATH_SPACING)
             self._s_path = pathlib.arc_length(self._path)
-            self.s_robot = float(pathlib.project(pose[:2], self._path, self._s_path).s)
+            self._index = pathlib.PathIndex.build(self._path, self._s_path)
+            self._blocked.reset()
+            self.s_robot = float(self._index.project(pose[:2]).s)
             self._plan_invalid = False
             self.failures = 0
-            return
-        if plan.reason.startswith("goal outside"):
+            return True
+        if plan.failure in (PlanFailure.GOAL_OUTSIDE, PlanFailure.GOAL_BLOCKED, PlanFailure.NO_ROUTE):
             self.unreachable_reason = plan.reason
-            return
-        # a goal inside an obstacle may be a passing obstacle or a false detection: retried like any failure
+            # proven on the map the plan saw: re-checked when that map changes
+            self._unreachable_map = static_rows(self._request_static) if self._request_static is not None else None
+            return False
         self._register_failure(plan.reason)
+        return False
 
     def _register_failure(self, reason: str) -> None:
         gp = self.params.global_planner
@@ -276,7 +308,14 @@ class Controller:
             self._failing_since = self._now
         still_usable = self.plan is not None and not self._plan_invalid
         failing_for = self._now - self._failing_since
-        if self.failures >= gp.max_failures and failing_for >= gp.unreachable_after and not still_usable:
+        # A failed search is not a proof: only the route layer's complete search (or a goal
+        # outside the workspace) makes a goal unreachable. Without the route layer, the old rule.
+        if (
+            not gp.route
+            and self.failures >= gp.max_failures
+            and failing_for >= gp.unreachable_after
+            and not still_usable
+        ):
             self.unreachable_reason = f"{reason} ({self.failures} attempts in {failing_for:.0f} s)"
 
     # ------------------------------------------------------------------ local targets
@@ -284,20 +323,24 @@ class Controller:
         p = self.params
         s = self._s_path
         # progress: project onto the part of the path near the last progress only
-        window = (s >= self.s_robot - 1.0) & (s <= self.s_robot + 2.0)
-        idx = np.flatnonzero(window)
-        if len(idx) >= 2:
-            sub = slice(idx[0], idx[-1] + 1)
-            self.s_robot = float(pathlib.project(pose[:2], self._path[sub], s[sub]).s)
+        i0, i1 = np.searchsorted(s, [self.s_robot - 1.0, self.s_robot + 2.0], side="left")
+        i1 = min(int(i1) + 1, len(s))
+        if i1 - i0 >= 2:
+            self.s_robot = float(self._index.window(int(i0), i1).project(pose[:2]).s)
         ahead = p.robot.v_max * p.dwa.horizon + p.local.lookahead + 1.0
-        keep = (s >= self.s_robot - 0.5) & (s <= self.s_robot + ahead)
-        idx = np.flatnonzero(keep)
-        sub = slice(idx[0], max(idx[-1] + 1, idx[0] + 2)) if len(idx) else slice(len(s) - 2, len(s))
-        return PathTarget(self._path[sub], s[sub], self.s_robot, self.goal.xy, dist_goal)
+        j0, j1 = np.searchsorted(s, [self.s_robot - 0.5, self.s_robot + ahead], side="left")
+        j1 = min(int(j1) + 1, len(s))
+        if j0 >= len(s) - 1:
+            j0 = len(s) - 2
+        index = self._index.window(int(j0), max(j1, int(j0) + 2))
+        assert self.goal is not None
+        return PathTarget(index.points, index.s, self.s_robot, self.goal.xy, dist_goal, index)
 
     def _straight_target(self, pose: FloatArray, dist_goal: float) -> PathTarget:
+        assert self.goal is not None
         line = np.stack([pose[:2], self.goal.xy])
-        return PathTarget(line, np.array([0.0, dist_goal]), 0.0, self.goal.xy, dist_goal)
+        s = np.array([0.0, dist_goal])
+        return PathTarget(line, s, 0.0, self.goal.xy, dist_goal, pathlib.PathIndex.build(line, s))
 
     # ------------------------------------------------------------------ output
     def _filtered(self, pose: FloatArray, u_ref: FloatArray, obstacles: ObstacleSet, diag: Diagnostics) -> FloatArray:
@@ -329,8 +372,9 @@ class Controller:
             status = "braking"
         if not len(diag.global_path):
             diag.global_path = self._path
-        # the step's own time: a global plan computed inline is reported apart as replan_ms
-        diag.step_ms = max(0.0, (time.perf_counter() - t0) * 1e3 - diag.replan_ms)
+        # the step's own time: a global plan computed inline is reported apart (inline_plan_ms,
+        # replan_ms); a plan computed by the worker costs this step nothing but its adoption, which counts
+        diag.step_ms = max(0.0, (time.perf_counter() - t0) * 1e3 - diag.inline_plan_ms)
         return Command(wheel_speeds=u, v=v, omega=w, status=status, diagnostics=diag)
 
 

@@ -8,14 +8,15 @@ Scores are maximised; inadmissible candidates (Va, eq 10) score -inf.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.typing import ArrayLike
 
 from robotd.description import RobotParams
 
 from . import path as pathlib
+from .critics import CriticContext, paper_critics
+from .critics import evaluate as evaluate_critics
 from .dynamic_window import (
     RolloutEvaluation,
     Window,
@@ -25,9 +26,10 @@ from .dynamic_window import (
     within_wheel_limits,
 )
 from .kinematics import wrap_angle
-from .mpa import minimize
+from .mpa import lean_move, minimize
 from .obstacles import FloatArray, ObstacleSet, near
 from .params import ClassicDWAParams, DWAParams, LocalPlannerParams
+from .variants import variant as planner_variant
 
 _INADMISSIBLE_COST = 1e6
 
@@ -45,6 +47,7 @@ class PathTarget:
     s_robot: float
     goal: FloatArray
     goal_distance: float
+    index: pathlib.PathIndex | None = None  # the same piece of path with its segments precomputed
 
 
 @dataclass
@@ -57,6 +60,7 @@ class LocalPlan:
     admissible: int
     refined: bool
     evasive: bool = False  # no admissible candidate: the one that collides last was chosen
+    critics: dict[str, float] = field(default_factory=dict)  # the chosen command's weighted critic scores
 
 
 class LocalPlanner:
@@ -71,14 +75,20 @@ class LocalPlanner:
         local: LocalPlannerParams,
         classic: ClassicDWAParams,
     ):
-        if planner not in ("classic-dwa", "dwa-mpa", "dwa-impa"):
-            raise ValueError(f"unknown planner {planner!r}")
+        self.spec = planner_variant(planner)
         self.planner = planner
         self.robot = robot
         self.dwa = dwa
         self.local = local
         self.classic = classic
-        self.variant = "original" if planner == "dwa-mpa" else "improved"
+        self.variant = self.spec.mpa
+        self.critics = paper_critics(dwa)
+        self.last_critic_scores: dict[str, FloatArray] = {}
+        self._refined_critics: dict[str, float] = {}
+        self._warm: FloatArray | None = None  # last refined (v, ω), a seed of the next refinement
+        self._pop: FloatArray | None = None  # receding MPA: the population (N, 2) carried over cycles
+        self._pop_score: FloatArray = np.zeros(0)
+        self._t = 0  # receding MPA: iteration within its cycle of `iterations`
 
     def plan(
         self,
@@ -94,26 +104,73 @@ class LocalPlanner:
         robot, dwa = self.robot, self.dwa
         window = dynamic_window(v_c, omega_c, robot, dwa.window_time)
         local_obs = self._local_obstacles(pose, obstacles)
-        candidates = sample_window(window, robot, dwa, v_c, omega_c)
-        if len(candidates) == 0:  # wheel limits exclude the whole window: take its slowest corner
-            candidates = np.array([[window.v_lo, float(np.clip(0.0, window.w_lo, window.w_hi))]])
+        grid = sample_window(window, robot, dwa, v_c, omega_c)
+        if len(grid) == 0:  # wheel limits exclude the whole window: take its slowest corner
+            grid = np.array([[window.v_lo, float(np.clip(0.0, window.w_lo, window.w_hi))]])
+        refine = self.spec.refine and self.local.refine
+        receding = refine and self.local.receding and self.local.segments == 1
+        candidates, old, moved = grid, None, None
+        if receding and self._pop is not None:
+            old = np.clip(self._pop, window.lower, window.upper)
+            fit = np.where(np.isfinite(self._pop_score), -self._pop_score, np.inf)
+            m = self.local.mpa
+            moved = lean_move(old, fit, old[int(np.argmax(self._pop_score))], self._t, m.iterations, self.variant, m.fads, m.p,
+                              rng, window.lower, window.upper)
+            moved = np.clip(moved, window.lower, window.upper)
+            candidates = np.concatenate([grid, old, moved])
+        elif refine and not receding:
+            warm = self._warm
+            if warm is not None and window.contains(warm[0], warm[1]) and within_wheel_limits(warm[0], warm[1], robot):
+                candidates = np.vstack([grid, warm])  # last cycle's refined command (warm start)
+            self._warm = None
+        # one vectorised evaluation: the grid and, receding, the MPA population and its move
         ev = evaluate_rollouts(pose, candidates, local_obs, robot, dwa)
-        if self.planner == "classic-dwa":
+        if self.spec.objective == "classic":
             scores = self._score_classic(ev, target.goal)
         else:
             scores = self._score_paper(ev, target, prev, window)
+        parts = self.last_critic_scores if self.spec.objective == "paper" else {}
+        if len(candidates) > len(grid):
+            scores[len(grid):] = np.where(within_wheel_limits(candidates[len(grid):, 0], candidates[len(grid):, 1], robot),
+                                          scores[len(grid):], -np.inf)
+        if receding:
+            self._update_population(grid, scores, old, moved)
         if not ev.admissible.any():
             # nothing can stop in time (a moving obstacle closing in): put the collision off longest
             best = int(np.argmax(np.where(np.isfinite(ev.t_collision), ev.t_collision, np.inf)))
             v, w = float(candidates[best, 0]), float(candidates[best, 1])
-            return LocalPlan(v, w, -math.inf, ev.poses[best], len(candidates), 0, False, evasive=True)
+            return LocalPlan(v, w, -math.inf, ev.poses[best], len(grid), 0, False, evasive=True)
         best = int(np.argmax(scores))
         v, w, score = float(candidates[best, 0]), float(candidates[best, 1]), float(scores[best])
         traj = ev.poses[best]
-        refined = False
-        if self.planner != "classic-dwa" and self.local.refine:
+        refined = best >= len(grid) and receding
+        critic_scores = {k: float(x[best]) for k, x in parts.items()}
+        if refine and not receding:
             v, w, score, traj, refined = self._refine(pose, window, local_obs, target, prev, candidates, scores, rng, (v, w, score, traj))
-        return LocalPlan(v, w, score, traj, len(candidates), int(ev.admissible.sum()), refined)
+            if refined:
+                self._warm = np.array([v, w])
+                critic_scores = self._refined_critics
+        return LocalPlan(v, w, score, traj, len(grid), int(ev.admissible[: len(grid)].sum()), refined, critics=critic_scores)
+
+    def _update_population(self, grid: FloatArray, scores: FloatArray, old: FloatArray | None, moved: FloatArray | None) -> None:
+        """Receding MPA: marine memory between the population and its move (both scored in this
+        cycle's state), and the grid's best in place of the worst member when it is better.
+        The first cycle takes the best grid candidates."""
+        n, ng = self.local.mpa.population, len(grid)
+        if old is None or moved is None:
+            order = np.resize(np.argsort(-scores[:ng], kind="stable")[:n], n)
+            pop, pop_s = grid[order].copy(), scores[order].copy()
+        else:
+            s_old, s_new = scores[ng : ng + n], scores[ng + n :]
+            take = s_new >= s_old
+            pop = np.where(take[:, None], moved, old)
+            pop_s = np.where(take, s_new, s_old)
+            g = int(np.argmax(scores[:ng]))
+            worst = int(np.argmin(pop_s))
+            if scores[g] > pop_s[worst]:
+                pop[worst], pop_s[worst] = grid[g], scores[g]
+        self._pop, self._pop_score = pop, pop_s
+        self._t = (self._t + 1) % self.local.mpa.iterations
 
     def admissible(self, pose: FloatArray, v: float, omega: float, obstacles: ObstacleSet) -> bool:
         """Whether holding (v, ω) passes the Va test (eq 10) among these true-size obstacles."""
@@ -130,32 +187,13 @@ class LocalPlanner:
     def _score_paper(
         self, ev: RolloutEvaluation, target: PathTarget, prev: tuple[float, float], window: Window
     ) -> FloatArray:
-        dwa, robot = self.dwa, self.robot
-        u = ev.controls if ev.controls.ndim == 2 else ev.controls[:, 0, :]
-        v, w = u[:, 0], u[:, 1]
-        xy = ev.poses[..., :2]
-        proj = pathlib.project(xy, target.path, target.s)
-        # distance to the path, weighted towards the near future
-        decay = np.exp(-ev.times / 0.8)
-        path_dist = (proj.distance * decay).sum(axis=1) / decay.sum()
-        progress = (proj.s[:, -1] - target.s_robot) / (robot.v_max * dwa.horizon)
-        heading = np.abs(wrap_angle(ev.poses[:, -1, 2] - proj.heading[:, -1])) / math.pi
-        clearance = np.clip(ev.clearance, 0.0, dwa.clearance_cap) / dwa.clearance_cap
-        colliding = np.isfinite(ev.t_collision)
-        clearance = np.where(colliding, -(1.0 - ev.t_collision / dwa.horizon), clearance)
-        # slow down to stop at the goal: v_des = sqrt(2 b d)
-        v_des = min(robot.v_max, math.sqrt(2.0 * 0.5 * robot.decel_max * max(target.goal_distance, 0.0)))
-        speed = 1.0 - np.abs(v - v_des) / robot.v_max
-        smooth = np.abs(v - prev[0]) / robot.v_max + np.abs(w - prev[1]) / robot.omega_max
-        score = (
-            -dwa.w_path * path_dist / 0.5
-            + dwa.w_progress * progress
-            - dwa.w_heading * heading
-            + dwa.w_clearance * clearance
-            + dwa.w_speed * speed
-            - dwa.w_smooth * smooth
-        )
-        return np.where(ev.admissible, score, -np.inf)
+        """The critics' weighted sum (robotd.planning.critics); the per-critic scores of this
+        evaluation are kept in `self.last_critic_scores`."""
+        index = target.index if target.index is not None else pathlib.PathIndex.build(target.path, target.s)
+        ctx = CriticContext(ev, index, target.s_robot, target.goal_distance, prev, self.robot, self.dwa)
+        scores, parts = evaluate_critics(self.critics, ctx)
+        self.last_critic_scores = parts
+        return scores
 
     # ------------------------------------------------------------------ textbook DWA
     def _score_classic(self, ev: RolloutEvaluation, goal: FloatArray) -> FloatArray:
@@ -179,6 +217,10 @@ class LocalPlanner:
 
     # ------------------------------------------------------------------ MPA refinement
     def _refine(self, pose, window, obstacles, target, prev, candidates, scores, rng, incumbent):
+        """MPA over the window's continuous interior (lean: one vectorised evaluation of the whole
+        population per iteration). The initial population is the best grid candidates (the warm
+        start, last cycle's refined command, among them) with the scores the grid evaluation
+        already gave them, so the refinement costs `iterations` evaluations and nothing more."""
         lp, robot, dwa = self.local, self.robot, self.dwa
         seg = lp.segments
         lower = np.tile(window.lower, seg)
@@ -191,30 +233,40 @@ class LocalPlanner:
             upper[2::2] = np.minimum(upper[2::2], window.v_hi + robot.accel_max * later)
         if np.all(upper - lower < 1e-9):
             return (*incumbent, False)
+        best: dict = {"score": incumbent[2], "poses": None}
 
         def cost(x: FloatArray) -> FloatArray:
             u = x.reshape(-1, seg, 2)
             ok = within_wheel_limits(u[..., 0], u[..., 1], robot).all(axis=1)
-            ev = evaluate_rollouts(pose, u if seg > 1 else u[:, 0, :], obstacles, robot, dwa)
-            s = self._score_paper(ev, target, prev, window)
-            return np.where(ok & np.isfinite(s), -s, _INADMISSIBLE_COST)
+            # a held rollout that collides is rejected outright (no braking test: conservative)
+            ev = evaluate_rollouts(pose, u if seg > 1 else u[:, 0, :], obstacles, robot, dwa, brake_check=False)
+            sc = np.where(ok, self._score_paper(ev, target, prev, window), -np.inf)
+            i = int(np.argmax(sc))
+            if sc[i] > best["score"]:
+                best["score"], best["poses"] = float(sc[i]), ev.poses[i]
+                self._refined_critics = {k: float(x[i]) for k, x in self.last_critic_scores.items()}
+            return np.where(np.isfinite(sc), -sc, _INADMISSIBLE_COST)
 
-        order = np.argsort(-scores)[: max(1, lp.mpa.population // 2)]
+        n = lp.mpa.population
+        order = np.argsort(-scores, kind="stable")[:n]
+        order = np.resize(order, n)  # fewer candidates than the population: repeat the best ones
         seeds = np.tile(candidates[order], (1, seg))
+        f0 = np.where(np.isfinite(scores[order]), -scores[order], _INADMISSIBLE_COST)
         res = minimize(
             cost,
             lower,
             upper,
-            population=lp.mpa.population,
+            population=n,
             iterations=lp.mpa.iterations,
             variant=self.variant,
             fads=lp.mpa.fads,
             p=lp.mpa.p,
             rng=rng,
             initial=seeds,
+            initial_fitness=f0,
+            lean=lp.lean,
         )
-        if res.best_f >= _INADMISSIBLE_COST or -res.best_f <= incumbent[2]:
+        if res.best_f >= _INADMISSIBLE_COST or -res.best_f <= incumbent[2] or best["poses"] is None:
             return (*incumbent, False)
         u = res.best_x.reshape(seg, 2)
-        ev = evaluate_rollouts(pose, u[None] if seg > 1 else u[:1], obstacles, robot, dwa)
-        return float(u[0, 0]), float(u[0, 1]), float(-res.best_f), ev.poses[0], True
+        return float(u[0, 0]), float(u[0, 1]), float(-res.best_f), best["poses"], True

@@ -39,7 +39,7 @@ class DWAParams(_Params):
     clearance_cap: float = Field(3.0, gt=0, description="pseudo distances above this score as this")
 
     @model_validator(mode="after")
-    def _check(self) -> "DWAParams":
+    def _check(self) -> DWAParams:
         if self.rollout_dt > self.horizon:
             raise ValueError(f"rollout_dt ({self.rollout_dt}) must not exceed horizon ({self.horizon})")
         return self
@@ -62,12 +62,17 @@ class MPAParams(_Params):
     iterations: int = Field(60, ge=1, le=5000)
     fads: float = Field(0.1, ge=0, le=1, description="FADs probability (0.2 in the reference code)")
     p: float = Field(0.5, gt=0, description="step size control factor P")
+    lean: bool = Field(False, description="one population evaluation per iteration instead of the reference code's two")
 
 
 class GlobalPlannerParams(_Params):
     """Waypoint path optimised by MPA (the improved one by default)."""
 
-    waypoints: int = Field(5, ge=1, le=20, description="free control points between start and goal")
+    waypoints: int = Field(5, ge=1, le=20, description="free control points between start and goal (at least; the route may need more)")
+    route: bool = Field(True, description="the route layer: a complete lattice search supplies the topology and the MPA's seeds")
+    route_stride: int = Field(2, ge=1, le=8, description="the route lattice takes every n-th cell of the H raster")
+    route_spacing: float = Field(3.0, gt=0, description="at least one control point per this much route length [m]")
+    max_waypoints: int = Field(40, ge=1, le=200, description="most free control points a routed path gets")
     mpa: MPAParams = MPAParams(population=50, iterations=50)
     restarts: int = Field(2, ge=0, le=20, description="extra cold MPA runs when the warm run is not collision-free")
     first_plan_runs: int = Field(
@@ -80,7 +85,7 @@ class GlobalPlannerParams(_Params):
     w_turn: float = Field(0.5, ge=0, description="penalty per radian of heading change [m/rad]")
     max_curvature: float = Field(0.8, gt=0, description="curvature the robot tracks at speed [1/m]")
     w_curvature: float = Field(5.0, ge=0, description="penalty per radian of turning beyond max_curvature [m/rad]")
-    lead: float = Field(0.6, ge=0, description="a moving robot's path leaves along its heading for this long [m]")
+    lead: float = Field(0.0, ge=0, description="a moving robot's path leaves along its heading for this long [m] (0: free; a fixed point ahead kept re-plans from turning away from a new obstacle)")
     improvement: float = Field(0.3, ge=0, description="a periodic re-plan is adopted only if shorter by this [m]")
     w_proximity: float = Field(1.0, ge=0, description="penalty for pseudo distance below proximity_threshold")
     proximity_threshold: float = Field(0.8, ge=0, description="pseudo distance the path keeps if it can (d0)")
@@ -91,7 +96,7 @@ class GlobalPlannerParams(_Params):
     unreachable_after: float = Field(
         15.0, ge=0, description="... and failing for at least this long [s] (each retry is a fresh random search)"
     )
-    retry_period: float = Field(1.0, gt=0, description="wait after a failed plan before the next attempt [s]")
+    retry_period: float = Field(0.1, gt=0, description="wait after a failed plan before the next attempt [s]")
 
 
 class LocalPlannerParams(_Params):
@@ -100,6 +105,12 @@ class LocalPlannerParams(_Params):
     refine: bool = True
     segments: int = Field(1, ge=1, le=3, description="commands in the refined sequence (1 = a single (v, ω))")
     mpa: MPAParams = MPAParams(population=16, iterations=4)
+    lean: bool = Field(True, description="per-step refinement: one population evaluation per MPA iteration (False: the reference code's two)")
+    receding: bool = Field(
+        False,
+        description="one MPA iteration per control cycle on a population carried over cycles, scored in the same "
+        "vectorised evaluation as the grid (False: a whole MPA run per step)",
+    )
     lookahead: float = Field(1.0, gt=0, description="carrot distance along the global path [m]")
     track_gain: float = Field(0.6, ge=0, description="K of eq 14's tracking term: yaw rate per saturated error [rad/s]")
     track_saturation: float = Field(0.2, gt=0, description="1/μ of eq 14: the lateral error where sat() saturates [m]")
