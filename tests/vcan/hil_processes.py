@@ -9,6 +9,7 @@ bounds for a slow VM (Python is ~30x slower inside it), not speed requirements.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import re
@@ -41,6 +42,28 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
+def cpu_seconds(pid: int) -> float | None:
+    """User + system CPU time [s] a process has used so far (/proc/PID/stat), None when it is gone."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime, stime
+
+
+def child_pids(pid: int) -> list[int]:
+    """The direct children of a process (from /proc), e.g. robotd's planner worker."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            parent = int(stat.read_text().rsplit(")", 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
+            continue
+        if parent == pid:
+            found.append(int(stat.parent.name))
+    return found
+
+
 def _toml_string_safe(value: str, what: str) -> str:
     if any(c in value for c in '"\\\n'):
         raise ValueError(f"{what} {value!r} cannot go into a TOML basic string unescaped")
@@ -48,17 +71,41 @@ def _toml_string_safe(value: str, what: str) -> str:
 
 
 @dataclass(frozen=True)
+class SpeedLimits:
+    """The robot's speed limits on the bench [m/s, rad/s] and the planner's safety margin [m]
+    (robotd's [planning.robot] v_max, omega_max, safety_margin)."""
+
+    v_max: float
+    omega_max: float
+    safety_margin: float
+
+    def planning_toml(self) -> str:
+        """A [planning.robot] section with these limits."""
+        return (
+            "[planning.robot]              # derived from the control period (tests/vcan/hil_calibration.py)\n"
+            f"v_max = {self.v_max:.4f}\nomega_max = {self.omega_max:.4f}\nsafety_margin = {self.safety_margin:.4f}\n"
+        )
+
+
+@dataclass(frozen=True)
 class BenchRates:
     """The bench's clocks [s, Hz]: robotd's control rate and the twin's ODrive settings (heartbeat
     and encoder-estimate intervals, axis watchdog), which a robot integrator sets to what the robot
-    computer keeps up with. robotd's heartbeat timeout and encoder max age are three heartbeat
-    periods."""
+    computer keeps up with, and the speed limits that go with the control rate (None: the shipped
+    ones). robotd's heartbeat timeout and encoder max age are three heartbeat periods.
+    `source`: "native" (the fixed 10 Hz ODrive defaults) or "calibrated" (hil_calibration)."""
 
     control_rate_hz: float
     heartbeat_period: float
     encoder_period: float
     axis_watchdog: float
     max_lateness: float  # control.max_lateness [periods]: later cycles are skipped
+    limits: SpeedLimits | None = None
+    source: str = "native"
+
+    @property
+    def control_period(self) -> float:
+        return 1.0 / self.control_rate_hz
 
     @property
     def heartbeat_timeout(self) -> float:
@@ -68,22 +115,27 @@ class BenchRates:
         return ["--heartbeat-period", f"{self.heartbeat_period:g}", "--encoder-period", f"{self.encoder_period:g}",
                 "--axis-watchdog", f"{self.axis_watchdog:g}"]
 
-
-#: natively: the ODrive defaults and the shipped 10 Hz. Inside the VM without KVM (Python ~30-50x
-#: slower, two emulated CPUs shared by robotd, firmware-sim, the test and the logger) one control
-#: cycle takes 0.15-0.43 s at the median, so the VM is configured as the slow robot computer it
-#: stands in for.
-BENCH_RATES = {
-    "native": BenchRates(control_rate_hz=10.0, heartbeat_period=0.1, encoder_period=0.01, axis_watchdog=0.5,
-                         max_lateness=0.5),
-    "vm": BenchRates(control_rate_hz=2.0, heartbeat_period=0.25, encoder_period=0.05, axis_watchdog=1.5,
-                     max_lateness=2.0),
-}
+    def as_dict(self) -> dict[str, Any]:
+        out = dataclasses.asdict(self)
+        out["control_period"] = round(self.control_period, 6)
+        out["heartbeat_timeout"] = round(self.heartbeat_timeout, 6)
+        return out
 
 
-def bench_rates() -> BenchRates:
-    """The rates for $VCAN_WHERE (scripts/vcan-test sets it; "native" otherwise)."""
-    return BENCH_RATES[os.environ.get("VCAN_WHERE", "native")]
+#: natively (a kernel with vcan): the ODrive defaults and the shipped 10 Hz, with the shipped
+#: speed limits. Inside the VM the rates come from a calibration instead (hil_calibration.py).
+NATIVE_RATES = BenchRates(control_rate_hz=10.0, heartbeat_period=0.1, encoder_period=0.01, axis_watchdog=0.5,
+                          max_lateness=0.5)
+
+
+def rates_choice() -> str:
+    """$HIL_RATES: "calibrated" (measure this computer, hil_calibration) or "native" (NATIVE_RATES);
+    default: calibrated inside the VM ($VCAN_WHERE=vm), native otherwise."""
+    default = "calibrated" if os.environ.get("VCAN_WHERE") == "vm" else "native"
+    choice = os.environ.get("HIL_RATES", "") or default
+    if choice not in ("calibrated", "native"):
+        raise ValueError(f"HIL_RATES must be calibrated or native, not {choice!r}")
+    return choice
 
 
 def render_robotd_config(
@@ -97,7 +149,7 @@ def render_robotd_config(
     extra: str = "",
 ) -> Path:
     """Write robotd-vcan.toml.in with its @TOKENS@ filled in to `path`, plus `extra` TOML (new
-    sections only, e.g. a [goal]); returns `path`."""
+    sections only, e.g. a [goal]) and the rates' speed limits ([planning.robot]); returns `path`."""
     text = CONFIG_TEMPLATE.read_text(encoding="utf-8")
     for token, value in {
         "@CHANNEL@": channel,
@@ -112,6 +164,8 @@ def render_robotd_config(
     leftover = [tok for line in text.splitlines() for tok in re.findall(r"@[A-Z_]+@", line.split("#", 1)[0])]
     if leftover:
         raise ValueError(f"unfilled tokens in {CONFIG_TEMPLATE.name}: {sorted(set(leftover))}")
+    if rates.limits is not None:
+        extra = (extra + "\n" if extra else "") + rates.limits.planning_toml()
     path.write_text(text + ("\n" + extra if extra else ""), encoding="utf-8")
     return path
 
@@ -210,9 +264,10 @@ class BenchProcess:
     stderr: LineLog = field(init=False)
     stdin_pipe: bool = False
     niceness: int = 0  # nice(1) increment; negative needs root (else nice warns and runs it as is)
+    env: dict[str, str] = field(default_factory=dict)  # added to this process's environment
 
     def __post_init__(self) -> None:
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        env = dict(os.environ, PYTHONUNBUFFERED="1", **self.env)
         argv = ["nice", "-n", str(self.niceness), *self.argv] if self.niceness else self.argv
         self.process = subprocess.Popen(
             argv,
@@ -285,7 +340,7 @@ class BenchProcess:
     def wait_for_stdout(self, accept: Callable[[str], bool], what: str, timeout: float = START_TIMEOUT) -> str:
         line = self.stdout.wait_for(accept, timeout)
         if line is None:
-            state = "exited with status %s" % self.process.poll() if not self.running else f"no such line within {timeout} s"
+            state = f"exited with status {self.process.poll()}" if not self.running else f"no such line within {timeout} s"
             raise AssertionError(f"{self.name}: {what}: {state}\n{self.log_tail()}")
         return line
 
@@ -349,10 +404,16 @@ class FirmwareSim(BenchProcess):
 
 
 class Robotd(BenchProcess):
-    """`python -m robotd --config FILE [ARGS...]`: the daemon with its real drivers."""
+    """`python -m robotd --config FILE [ARGS...]`: the daemon with its real drivers; `state_dir`
+    (created) is its $STATE_DIRECTORY, where robotd keeps its persisted safety state (the e-stop
+    latch, the run marker), as systemd's StateDirectory= gives it on the robot."""
 
-    def __init__(self, *, config: Path, args: Sequence[str] = ()) -> None:
-        super().__init__("robotd", [sys.executable, "-m", "robotd", "--config", str(config), *args])
+    def __init__(self, *, config: Path, args: Sequence[str] = (), state_dir: Path | None = None) -> None:
+        env = {}
+        if state_dir is not None:
+            state_dir.mkdir(parents=True, exist_ok=True)
+            env["STATE_DIRECTORY"] = str(state_dir)
+        super().__init__("robotd", [sys.executable, "-m", "robotd", "--config", str(config), *args], env=env)
 
     def freeze(self) -> None:
         """SIGSTOP: the whole process stands still, as if its computer hung."""

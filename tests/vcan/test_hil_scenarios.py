@@ -18,9 +18,10 @@ never on how fast the test itself runs.
 
 from __future__ import annotations
 
-import dataclasses
+import itertools
 import json
 import math
+import os
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -30,21 +31,25 @@ from typing import Any
 import numpy as np
 import pytest
 
-from . import can_simple as cs
 from robotd.service.config import load_config
 
+from . import can_simple as cs
+from . import hil_calibration
 from .hil_processes import (
     FIELD,
+    NATIVE_RATES,
     START_TIMEOUT,
     BenchRates,
     BusNoise,
     CanLogger,
     FirmwareSim,
     Robotd,
-    bench_rates,
+    child_pids,
+    cpu_seconds,
     free_port,
     planning_choice,
     planning_toml,
+    rates_choice,
     render_robotd_config,
     scenario_at,
 )
@@ -56,9 +61,7 @@ START = (1.5, 4.0)  # [m] the start of hil_field.toml
 EAST = (9.5, 4.0)  # [m] its goal, past its obstacle
 WEST = (2.0, 4.0)  # [m] back near the start, past the obstacle again
 GOAL_TOLERANCE = 0.3  # [m] goal_policy.default_tolerance
-LEG_TIMEOUT = 240.0  # [s] bound for one leg inside the VM
-STALL = 3.0  # [s] how long robotd stays frozen
-HOLD = 8.0  # [s] how long the test watches that nothing moves while the e-stop is latched
+LEG_LENGTH = 10.0  # [m] a bound on one leg's path (8 m straight, plus the way around the obstacle)
 STILL_TURNS_PER_S = 0.01  # |encoder velocity| below this is standing [turns/s]
 HOST_COMMANDS = {cs.ESTOP, cs.SET_AXIS_STATE, cs.SET_CONTROLLER_MODE, cs.SET_INPUT_VEL, cs.SET_LIMITS, cs.CLEAR_ERRORS}
 #: the third party's rates [frames/s]: other nodes' traffic, malformed frames for ours. Inside the
@@ -68,19 +71,36 @@ NOISE_RATES = {"vm": (50.0, 10.0), "native": (1000.0, 100.0)}
 
 @dataclass(frozen=True)
 class Timing:
-    """The deadlines the checks use, from the configuration robotd and firmware-sim read [s]."""
+    """The deadlines the checks use, from the configuration robotd and firmware-sim read [s], and
+    the test's own bounds derived from them (waits, never speed checks)."""
 
     control_period: float  # 1 / control.rate_hz
     heartbeat_timeout: float  # motors.heartbeat_timeout: three heartbeat periods
     heartbeat_period: float  # the twin's (the ODrive default, 100 ms)
     watchdog_timeout: float  # the twin's axis watchdog
     nodes: tuple[int, int]  # [left, right] node ids
+    v_max: float  # planning.robot.v_max [m/s]
 
     @classmethod
-    def of(cls, config: Path, rates: BenchRates) -> "Timing":
+    def of(cls, config: Path, rates: BenchRates) -> Timing:
         cfg = load_config(config)
         return cls(cfg.control.period, cfg.motors.heartbeat_timeout, rates.heartbeat_period, rates.axis_watchdog,
-                   cfg.motors.node_ids)
+                   cfg.motors.node_ids, cfg.planning.robot.v_max)
+
+    @property
+    def leg_timeout(self) -> float:
+        """Bound for one leg [s]: three times a leg at top speed, plus a minute to plan and turn."""
+        return max(240.0, 60.0 + 3.0 * LEG_LENGTH / self.v_max)
+
+    @property
+    def stall(self) -> float:
+        """How long robotd stays frozen [s]: past the watchdog and its next heartbeats."""
+        return self.watchdog_timeout + 2.0 * self.heartbeat_period + 1.0
+
+    @property
+    def hold(self) -> float:
+        """How long the test watches that nothing moves while the e-stop is latched [s]."""
+        return max(8.0, 4.0 * self.control_period)
 
 
 @dataclass
@@ -97,6 +117,7 @@ class Bench:
     robotd: Robotd
     sims: list[FirmwareSim] = field(default_factory=list)
     figures: dict[str, Any] = field(default_factory=dict)
+    started: float = field(default_factory=time.monotonic)  # [s] when the bench's processes started
     drive_record: Path | None = None  # the candump file of the drive scenario
 
     @property
@@ -118,15 +139,16 @@ class Bench:
 
     def wait_reached(self, target: tuple[float, float], since: int) -> dict[str, Any]:
         event = self.watch.wait_for_event(
-            "goal_reached", LEG_TIMEOUT, since, accept=lambda e: (e["data"]["x"], e["data"]["y"]) == pytest.approx(target)
+            "goal_reached", self.timing.leg_timeout, since, accept=lambda e: (e["data"]["x"], e["data"]["y"]) == pytest.approx(target)
         )
         self.assert_no_collision()
         return event
 
     def wait_moving(self, since: int) -> dict[str, Any]:
-        """A state with the robot driving forward at > 0.15 m/s (armed, commands flowing)."""
+        """A state with the robot driving forward at > half its top speed (armed, commands flowing)."""
         return self.watch.wait_for(
-            "state", lambda s: s["mode"] == "navigating" and s["velocity"]["v"] > 0.15, LEG_TIMEOUT, "the robot driving", since
+            "state", lambda s: s["mode"] == "navigating" and s["velocity"]["v"] > 0.5 * self.timing.v_max,
+            self.timing.leg_timeout, "the robot driving", since,
         )
 
     def motors_counters(self, after_ns: int | None = None) -> dict[str, int]:
@@ -147,11 +169,106 @@ class Bench:
         return dict(component(health, "control_loop")["counters"])
 
 
+@dataclass
+class Calibration:
+    """The rates the bench runs at and the measurements they came from (hil_calibration)."""
+
+    choice: str  # "calibrated" or "native" ($HIL_RATES)
+    rates: BenchRates
+    samples: list[hil_calibration.SpeedSample]  # the calibration's passes, in order
+    planning: str  # $HIL_PLANNING
+    rechecks: dict[str, hil_calibration.SpeedSample] = field(default_factory=dict)  # before each scenario
+
+    @property
+    def sample(self) -> hil_calibration.SpeedSample:
+        return self.samples[-1]
+
+    def properties(self) -> dict[str, Any]:
+        """Flat name -> value pairs for the JUnit report."""
+        out: dict[str, Any] = {"hil_rates": self.choice, "hil_planning": self.planning,
+                               "safety_factor": hil_calibration.SAFETY_FACTOR}
+        out.update({f"rates.{k}": v for k, v in _flat(self.rates.as_dict()).items()})
+        for i, sample in enumerate(self.samples):
+            out.update({f"calibration{i}.{k}": v for k, v in sample.as_dict().items()})
+        return out
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"choice": self.choice, "planning": self.planning, "safety_factor": hil_calibration.SAFETY_FACTOR,
+                "rates": self.rates.as_dict(), "samples": [s.as_dict() for s in self.samples],
+                "rechecks": {k: v.as_dict() for k, v in self.rechecks.items()}}
+
+
+def _flat(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def _say(config: pytest.Config, text: str) -> None:
+    """A line in the test output as it happens (also with -q, and captured or not)."""
+    reporter = config.pluginmanager.get_plugin("terminalreporter")
+    if reporter is not None:
+        reporter.write_line(f"[hil] {text}")
+
+
+def _planning_for(tmp: Path, channel: str, rates: BenchRates) -> Any:
+    """The [planning] robotd will run with `rates` (the bench's planning choice and speed limits)."""
+    config = render_robotd_config(tmp / f"planning-{rates.control_rate_hz:g}hz.toml", channel=channel,
+                                  link_dir=tmp / "sensors", zenoh_listen="tcp/127.0.0.1:7447",
+                                  zenoh_connect="tcp/127.0.0.1:7448", rates=rates, extra=planning_toml())
+    return load_config(config).planning
+
+
 @pytest.fixture(scope="module")
-def bench(vcan_channel: str, tmp_path_factory: pytest.TempPathFactory, hil_out: Path, hil_where: str) -> Iterator[Bench]:
+def calibration(request: pytest.FixtureRequest, vcan_channel: str, tmp_path_factory: pytest.TempPathFactory,
+                record_testsuite_property: Any, hil_out: Path, hil_where: str) -> Calibration:
+    """This computer's speed, measured before any bench process starts, and the rates from it.
+
+    Calibrated: a first pass with the speed limits of a 0.5 s period; when it allows a shorter
+    period (higher speed limits, so more candidates per step), a second pass with that period's
+    limits decides (the slower of the two)."""
+    tmp = tmp_path_factory.mktemp("hil-calibration")
+    choice = rates_choice()
+    samples: list[hil_calibration.SpeedSample] = []
+    if choice == "native":
+        samples.append(hil_calibration.measure_step(_planning_for(tmp, vcan_channel, NATIVE_RATES)))
+        rates = NATIVE_RATES
+    else:
+        guess = hil_calibration.rates_for(0.5)
+        samples.append(hil_calibration.measure_step(_planning_for(tmp, vcan_channel, guess)))
+        period = hil_calibration.period_for(samples[-1].step_ms_p99)
+        if period < guess.control_period:
+            samples.append(hil_calibration.measure_step(_planning_for(tmp, vcan_channel, hil_calibration.rates_for(period))))
+            period = max(period, hil_calibration.period_for(samples[-1].step_ms_p99))
+        rates = hil_calibration.rates_for(period)
+    cal = Calibration(choice, rates, samples, planning_choice())
+    for name, value in cal.properties().items():
+        record_testsuite_property(name, value)
+    for i, sample in enumerate(samples):
+        _say(request.config, f"calibration pass {i}: Controller.step p50 {sample.step_ms_p50:.1f} ms, p99 "
+             f"{sample.step_ms_p99:.1f} ms, max {sample.step_ms_max:.1f} ms over {sample.steps} steps; "
+             f"python loop {sample.python_loop_s * 1e3:.1f} ms; took {sample.took_s:.1f} s")
+    limits = rates.limits
+    _say(request.config, f"rates ({choice}, safety factor {hil_calibration.SAFETY_FACTOR:g}): control "
+         f"{rates.control_rate_hz:g} Hz (period {rates.control_period:g} s), heartbeat {rates.heartbeat_period:g} s "
+         f"(timeout {rates.heartbeat_timeout:g} s), encoder {rates.encoder_period:g} s, axis watchdog "
+         f"{rates.axis_watchdog:g} s, max_lateness {rates.max_lateness:g}"
+         + (f"; v_max {limits.v_max:g} m/s, omega_max {limits.omega_max:g} rad/s, safety_margin {limits.safety_margin:g} m"
+            if limits else "; shipped speed limits"))
+    (hil_out / f"hil-{hil_where}-{planning_choice()}-calibration.json").write_text(json.dumps(cal.as_dict(), indent=2) + "\n")
+    return cal
+
+
+@pytest.fixture(scope="module")
+def bench(vcan_channel: str, tmp_path_factory: pytest.TempPathFactory, hil_out: Path, hil_where: str,
+          calibration: Calibration) -> Iterator[Bench]:
     tmp = tmp_path_factory.mktemp("hil-faults")
     watch = ZenohWatch("hil", free_port())
-    rates = bench_rates()
+    rates = calibration.rates
     config = render_robotd_config(
         tmp / "robotd.toml",
         channel=vcan_channel,
@@ -171,7 +288,9 @@ def bench(vcan_channel: str, tmp_path_factory: pytest.TempPathFactory, hil_out: 
         # robotd starts while firmware-sim is still importing: it waits for the heartbeats
         # (motors.startup_timeout) and reopens the sensor links until they exist, as on a robot
         # whose controllers boot late (and it saves a process start's worth of time in the VM).
-        robotd = Robotd(config=config, args=["--summary-json", str(summary_path)])
+        # Its persisted safety state (the e-stop latch, the run marker) goes to a directory of
+        # this bench's own ($STATE_DIRECTORY), so no earlier run's latch or crash marker applies.
+        robotd = Robotd(config=config, args=["--summary-json", str(summary_path)], state_dir=tmp / "robotd-state")
         bench = Bench(vcan_channel, tmp, hil_out, prefix, config, Timing.of(config, rates), rates, watch, tap, robotd,
                       sims=[sim])
         sim.wait_ready()
@@ -181,11 +300,12 @@ def bench(vcan_channel: str, tmp_path_factory: pytest.TempPathFactory, hil_out: 
         truth = bench.sim.finish()
         assert truth["collided"] is False, truth
         bench.figures["robotd_summary"] = json.loads(summary_path.read_text())
-        bench.figures["where"] = hil_where
-        bench.figures["planning"] = planning_choice()
-        bench.figures["rates"] = dataclasses.asdict(rates)
-        (hil_out / f"{prefix}.json").write_text(json.dumps(bench.figures, indent=2) + "\n")
     finally:
+        if bench is not None:
+            bench.figures["where"] = hil_where
+            bench.figures["planning"] = planning_choice()
+            bench.figures["calibration"] = calibration.as_dict()
+            (hil_out / f"{prefix}.json").write_text(json.dumps(bench.figures, indent=2) + "\n")
         if robotd is not None:
             robotd.kill()
             robotd.save_logs(hil_out, prefix)
@@ -194,6 +314,43 @@ def bench(vcan_channel: str, tmp_path_factory: pytest.TempPathFactory, hil_out: 
             sim.save_logs(hil_out, f"{prefix}-{i}")
         tap.close()
         watch.close()
+
+
+@pytest.fixture(autouse=True)
+def scenario_speed(request: pytest.FixtureRequest, calibration: Calibration, record_property: Any) -> Iterator[None]:
+    """Around every scenario: re-measure the step in the test process first (the VM's speed
+    drifts within a run; robotd is idle then), and afterwards record robotd's own step times
+    (from its states over zenoh) and deadline misses (its health counters) during the scenario,
+    as JUnit properties and in the figures. Nothing here is checked: the last scenario checks
+    the whole run against the targets."""
+    if "bench" not in request.fixturenames:  # the calibration's own test
+        yield
+        return
+    bench: Bench = request.getfixturevalue("bench")
+    name = request.node.name.removeprefix("test_")
+    assert bench.robotd.running, f"robotd is not running (exit status {bench.robotd.process.poll()})\n{bench.robotd.log_tail()}"
+    recheck = hil_calibration.measure_step(_planning_for(bench.tmp, bench.channel, calibration.rates), steps=15)
+    calibration.rechecks[name] = recheck
+    loop_before = bench.loop_counters()
+    mark = bench.watch.mark()
+    yield
+    period_ms = 1e3 * bench.timing.control_period
+    steps = [s["step_ms"] for s in bench.watch.messages("state", mark)]
+    figures: dict[str, Any] = {"recheck_step_ms_p99": round(recheck.step_ms_p99, 2),
+                               "recheck_step_ms_p50": round(recheck.step_ms_p50, 2)}
+    if bench.robotd.running:
+        loop_after = bench.loop_counters()
+        cycles = loop_after["cycles"] - loop_before["cycles"]
+        figures.update(cycles=cycles, deadline_misses=loop_after["deadline_misses"] - loop_before["deadline_misses"],
+                       skipped_slots=loop_after["skipped_slots"] - loop_before["skipped_slots"])
+    if steps:
+        figures.update(step_ms_p50=round(percentile(steps, 50), 2), step_ms_p99=round(percentile(steps, 99), 2),
+                       step_ms_max=round(max(steps), 2),
+                       step_p99_over_period=round(percentile(steps, 99) / period_ms, 3))
+    bench.figures.setdefault("scenarios", {})[name] = figures
+    for key, value in figures.items():
+        record_property(key, value)
+    _say(request.config, f"{name}: " + ", ".join(f"{k} {v}" for k, v in figures.items()))
 
 
 def heartbeat_matching(bench: Bench, node: int, after: float, state: int, error_bit: int, timeout: float = 60.0) -> cs.Frame:
@@ -232,6 +389,28 @@ def wheels_still_at(frames: list[cs.Frame], nodes: tuple[int, int], after: float
 
 def percentile(values: list[float], q: float) -> float:
     return float(np.percentile(np.asarray(values, dtype=float), q))
+
+
+def test_calibration_sets_the_rates_from_the_measured_step(calibration: Calibration, record_property: Any) -> None:
+    """The bench's rates follow from the measured step as stated in hil_calibration (calibrated),
+    or are the shipped 10 Hz and ODrive defaults (native); the figures go to the JUnit report."""
+    for name, value in calibration.properties().items():
+        record_property(name, value)
+    rates, sample = calibration.rates, calibration.sample
+    assert sample.steps >= 5 and sample.step_ms_p99 > 0.0, sample
+    if calibration.choice == "native":
+        assert rates == NATIVE_RATES
+        return
+    period = rates.control_period
+    needed = max(hil_calibration.SAFETY_FACTOR * s.step_ms_p99 / 1e3 for s in calibration.samples)
+    assert needed <= period + 1e-9 and hil_calibration.MIN_PERIOD <= period <= hil_calibration.MAX_PERIOD, (needed, rates)
+    assert period <= max(hil_calibration.MIN_PERIOD, needed + hil_calibration.PERIOD_GRAIN) + 1e-9, (needed, rates)
+    assert rates.heartbeat_period == pytest.approx(hil_calibration.HEARTBEAT_PERIODS * period)
+    assert rates.encoder_period == pytest.approx(hil_calibration.ENCODER_PERIODS * period)
+    assert rates.axis_watchdog == pytest.approx(hil_calibration.WATCHDOG_PERIODS * period)
+    assert rates.limits is not None
+    assert rates.limits.v_max * period <= hil_calibration.DISTANCE_PER_PERIOD + 1e-3
+    assert rates.limits.omega_max * period <= hil_calibration.TURN_PER_PERIOD + 1e-3
 
 
 def test_drive_start_to_goal_without_collision_reported_over_zenoh(bench: Bench) -> None:
@@ -295,7 +474,7 @@ def test_bus_traffic_set_input_vel_at_the_control_rate_and_heartbeats_from_both_
         assert len(commands) >= 20, f"node {node}: {len(commands)} Set_Input_Vel while armed"
         measured = cs.rate_hz(commands)
         figures[f"set_input_vel_hz.node{node}"] = round(measured, 3)
-        figures[f"set_input_vel_max_gap_s.node{node}"] = round(max(b.t - a.t for a, b in zip(commands, commands[1:])), 3)
+        figures[f"set_input_vel_max_gap_s.node{node}"] = round(max(b.t - a.t for a, b in itertools.pairwise(commands)), 3)
         assert 0.9 * rate <= measured <= 1.1 * rate, f"node {node}: Set_Input_Vel at {measured:.2f} Hz, not {rate:g} Hz +-10 %"
         heartbeats = cs.select(frames, node=node, cmd=cs.HEARTBEAT)
         hb = cs.rate_hz(heartbeats)
@@ -375,7 +554,7 @@ def test_estop_over_zenoh_stops_the_wheels_and_holds_until_resume(bench: Bench) 
     # latched: a goal is refused, nothing re-arms, the wheels stand
     refused = bench.watch.command("goal", {"x": EAST[0], "y": EAST[1]})
     assert refused.status == "rejected" and "e-stop" in refused.reason, refused
-    time.sleep(HOLD)  # watching that nothing happens, not timing anything
+    time.sleep(bench.timing.hold)  # watching that nothing happens, not timing anything
     frames = bench.tap.frames(after=t_request)
     t_estop = min(f.t for f in estops.values())
     still = wheels_still_at(frames, nodes, t_estop)
@@ -416,7 +595,7 @@ def test_command_stall_the_watchdog_disarms_and_robotd_rearms_explicitly(bench: 
             # the watchdog fires after its timeout, not before; the next heartbeat tells
             assert timing.watchdog_timeout <= expiry <= timing.watchdog_timeout + timing.heartbeat_period + 0.05, (
                 f"node {n}: disarmed {expiry:.3f} s after robotd's last command (watchdog {timing.watchdog_timeout} s)")
-        time.sleep(max(0.0, t_freeze + STALL - time.time()))
+        time.sleep(max(0.0, t_freeze + timing.stall - time.time()))
     finally:
         t_thaw = time.time()
         bench.robotd.thaw()
@@ -431,7 +610,7 @@ def test_command_stall_the_watchdog_disarms_and_robotd_rearms_explicitly(bench: 
         lambda h: "WATCHDOG_TIMER_EXPIRED" in (component(h, "motors").get("fault") or ""),
         60.0, "health naming the watchdog", mark,
     )
-    bench.watch.wait_for_event("fault_cleared", LEG_TIMEOUT, mark)
+    bench.watch.wait_for_event("fault_cleared", timing.leg_timeout, mark)
     bench.wait_reached(WEST, mark)
     # re-armed only through Clear_Errors, then Set_Axis_State(CLOSED_LOOP_CONTROL)
     frames = bench.tap.frames(after=t_freeze)
@@ -467,7 +646,7 @@ def test_controller_loss_stops_reports_and_recovers_when_it_returns(bench: Bench
     pose = bench.watch.latest("state")["pose"]
     t_restart = time.time()
     bench.start_sim(scenario_at(bench.tmp / "restart.toml", pose["x"], pose["y"], pose["yaw"])).wait_ready()
-    bench.watch.wait_for_event("fault_cleared", LEG_TIMEOUT, mark)
+    bench.watch.wait_for_event("fault_cleared", timing.leg_timeout, mark)
     bench.wait_reached(EAST, mark)
     # re-configured (control mode, limits) and re-armed through Clear_Errors + closed loop
     frames = bench.tap.frames(after=t_restart)
@@ -476,3 +655,37 @@ def test_controller_loss_stops_reports_and_recovers_when_it_returns(bench: Bench
         assert cs.select(frames, node=n, cmd=cs.SET_CONTROLLER_MODE, before=arm.t), f"node {n}: not re-configured"
         assert cs.select(frames, node=n, cmd=cs.SET_LIMITS, before=arm.t), f"node {n}: limits not sent again"
     assert bench.motors_counters().get("supervisor.reconfigures", 0) > reconfigures_before
+
+
+def test_the_loop_kept_the_calibrated_rate_over_the_whole_run(bench: Bench, calibration: Calibration,
+                                                              record_property: Any) -> None:
+    """The targets the rates were chosen for, over every cycle robotd ran so far (its health
+    counters: all scenarios, the command stall's frozen seconds included): the controller step's
+    99th percentile within half a control period, deadline misses at most 1 % of the cycles."""
+    loop = bench.loop_counters()
+    period_us = 1e6 * bench.timing.control_period
+    figures = {
+        "cycles": loop["cycles"],
+        "deadline_misses": loop["deadline_misses"],
+        "deadline_miss_rate": round(loop["deadline_misses"] / max(loop["cycles"], 1), 4),
+        "skipped_slots": loop["skipped_slots"],
+        "step_ms_p50": loop["step_us_p50"] / 1e3,
+        "step_ms_p99": loop["step_us_p99"] / 1e3,
+        "cycle_ms_p50": loop["cycle_us_p50"] / 1e3,
+        "cycle_ms_p99": loop["cycle_us_p99"] / 1e3,
+        "step_p99_over_period": round(loop["step_us_p99"] / period_us, 3),
+        "calibrated_step_ms_p99": round(calibration.sample.step_ms_p99, 2),
+    }
+    # where the (two emulated) CPUs went: the processes' own CPU time since they started [s]
+    workers = [cpu_seconds(pid) for pid in child_pids(bench.robotd.pid)]
+    cpu = {"robotd": cpu_seconds(bench.robotd.pid), "robotd_children": sum(c for c in workers if c is not None),
+           "firmware_sim_now": cpu_seconds(bench.sim.pid), "test_process": sum(os.times()[:2]),
+           "bench_wall_s": time.monotonic() - bench.started}
+    figures.update({f"cpu_s.{k}": round(v, 1) for k, v in cpu.items() if v is not None})
+    bench.figures["whole_run"] = figures
+    for key, value in figures.items():
+        record_property(key, value)
+    assert loop["cycles"] > 0, loop
+    assert loop["step_us_p99"] <= 0.5 * period_us, (
+        f"step p99 {loop['step_us_p99'] / 1e3:.1f} ms > half the control period ({period_us / 2e3:.0f} ms): {figures}")
+    assert loop["deadline_misses"] <= 0.01 * loop["cycles"], f"deadline misses above 1 % of the cycles: {figures}"
