@@ -64,6 +64,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the axes' encoder-estimate interval, as ODrive's can.encoder_rate_ms (default 0.01 s)")
     p.add_argument("--axis-watchdog", type=float, default=0.5, metavar="S",
                    help="the axes' watchdog, as ODrive's axis.config.watchdog_timeout (default 0.5 s; 0: off)")
+    p.add_argument("--tick-period", type=float, default=0.01, metavar="S",
+                   help="the twin's one clock: the ODrive twin's tick, which steps the world (default 0.01 s; at most 0.05)")
     p.add_argument("--ports-file", metavar="FILE",
                    help="also write the ports document as JSON to FILE (atomically; removed on exit)")
     p.add_argument("--link-dir", metavar="DIR",
@@ -90,6 +92,7 @@ def _config_from(args: argparse.Namespace) -> SimRigConfig:
         "heartbeat_period": args.heartbeat_period,
         "encoder_period": args.encoder_period,
         "axis_watchdog": args.axis_watchdog,
+        "tick_period": args.tick_period,
     }
     try:
         return SimRigConfig(**sections, **options)

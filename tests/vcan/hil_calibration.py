@@ -39,23 +39,30 @@ from robotd.planning.types import Goal, Observation
 from .hil_processes import BenchRates, SpeedLimits
 
 #: the step must take at most half a control period at its 99th percentile (the issue's target),
-#: and under the bench's load (robotd, firmware-sim, the test, python-can's logger and the planner
-#: worker on two CPUs) it runs up to ~2x slower than in the idle calibration: 2 x 2.
-SAFETY_FACTOR = 4.0
+#: and under the bench's load (robotd and its planner worker, firmware-sim, the test, python-can's
+#: logger on two emulated CPUs) robotd's step ran ~5x slower at its p99 than the idle calibration
+#: (run r1 in docs/hil.md, before the twin's tick and the periodic re-plans were cut): 2 x 4.
+SAFETY_FACTOR = 8.0
 PERIOD_GRAIN = 0.05  # [s] the period is rounded up to a multiple of this
 MIN_PERIOD = 0.1  # [s] never faster than the shipped 10 Hz
-MAX_PERIOD = 2.5  # [s] slower than this is no robot computer: the calibration fails instead
+MAX_PERIOD = 4.0  # [s] slower than this is no robot computer: the calibration fails instead
 
 # per control period, as the ODrive defaults are at robotd's shipped 10 Hz (100 ms heartbeat,
 # 10 ms encoder estimates, the project's 0.5 s axis watchdog)
 HEARTBEAT_PERIODS = 1.0
 ENCODER_PERIODS = 0.1
 WATCHDOG_PERIODS = 5.0
+#: the twin's tick follows its encoder period (within firmware-sim's 0.01-0.05 s): on a slow
+#: computer its 100 Hz default is CPU the loop needs, and no frame is due more often anyway
+MIN_TICK, MAX_TICK = 0.01, 0.05  # [s]
+#: safety.ultrasonic.max_age [periods] (at least the shipped 0.5 s): the readers run between cycles
+SENSOR_AGE_PERIODS = 2.0
 #: control.max_lateness [periods]: a slow computer runs a late cycle rather than skipping it
 MAX_LATENESS = 2.0
 #: how far the robot may drive and turn in one control period; a command acts up to a period
-#: late on a loaded computer (0.3 m/s and 0.6 rad/s at 2 Hz passed before in the VM)
-DISTANCE_PER_PERIOD = 0.15  # [m]
+#: late on a loaded computer (0.3 m/s and 0.6 rad/s at 2 Hz passed before in the VM: 0.15 m, 0.3 rad;
+#: the field is wide and the safety margin grows with the distance)
+DISTANCE_PER_PERIOD = 0.2  # [m]
 TURN_PER_PERIOD = 0.3  # [rad]
 #: the shipped limits (robotd.planning.params.RobotParams), never exceeded
 V_MAX = 0.5  # [m/s]
@@ -184,6 +191,8 @@ def rates_for(period: float) -> BenchRates:
         max_lateness=MAX_LATENESS,
         limits=limits_for(period),
         source="calibrated",
+        tick_period=round(min(MAX_TICK, max(MIN_TICK, ENCODER_PERIODS * period)), 6),
+        sensor_max_age=round(max(0.5, SENSOR_AGE_PERIODS * period), 6),
     )
 
 

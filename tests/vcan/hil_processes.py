@@ -102,6 +102,8 @@ class BenchRates:
     max_lateness: float  # control.max_lateness [periods]: later cycles are skipped
     limits: SpeedLimits | None = None
     source: str = "native"
+    tick_period: float = 0.01  # the twin's clock (firmware-sim --tick-period; its default)
+    sensor_max_age: float = 0.5  # safety.ultrasonic.max_age (the shipped 0.5 s)
 
     @property
     def control_period(self) -> float:
@@ -113,7 +115,7 @@ class BenchRates:
 
     def firmware_sim_args(self) -> list[str]:
         return ["--heartbeat-period", f"{self.heartbeat_period:g}", "--encoder-period", f"{self.encoder_period:g}",
-                "--axis-watchdog", f"{self.axis_watchdog:g}"]
+                "--axis-watchdog", f"{self.axis_watchdog:g}", "--tick-period", f"{self.tick_period:g}"]
 
     def as_dict(self) -> dict[str, Any]:
         out = dataclasses.asdict(self)
@@ -159,6 +161,7 @@ def render_robotd_config(
         "@RATE_HZ@": f"{rates.control_rate_hz:g}",
         "@HEARTBEAT_TIMEOUT@": f"{rates.heartbeat_timeout:g}",
         "@MAX_LATENESS@": f"{rates.max_lateness:g}",
+        "@SENSOR_MAX_AGE@": f"{rates.sensor_max_age:g}",
     }.items():
         text = text.replace(token, _toml_string_safe(value, token))
     leftover = [tok for line in text.splitlines() for tok in re.findall(r"@[A-Z_]+@", line.split("#", 1)[0])]

@@ -580,6 +580,7 @@ def test_estop_over_zenoh_stops_the_wheels_and_holds_until_resume(bench: Bench) 
 
 def test_command_stall_the_watchdog_disarms_and_robotd_rearms_explicitly(bench: Bench) -> None:
     nodes, timing = bench.timing.nodes, bench.timing
+    slack = 0.05 + 2.0 * bench.rates.tick_period
     mark = bench.goal(WEST)
     bench.wait_moving(mark)
     t_freeze = time.time()
@@ -593,7 +594,8 @@ def test_command_stall_the_watchdog_disarms_and_robotd_rearms_explicitly(bench: 
             expiry = expired[n].t - fed[-1].t
             bench.figures[f"stall.last_command_to_watchdog_heartbeat_s.node{n}"] = round(expiry, 3)
             # the watchdog fires after its timeout, not before; the next heartbeat tells
-            assert timing.watchdog_timeout <= expiry <= timing.watchdog_timeout + timing.heartbeat_period + 0.05, (
+            # (+ two of the twin's ticks: it checks its watchdog and sends heartbeats on its tick)
+            assert timing.watchdog_timeout <= expiry <= timing.watchdog_timeout + timing.heartbeat_period + slack, (
                 f"node {n}: disarmed {expiry:.3f} s after robotd's last command (watchdog {timing.watchdog_timeout} s)")
         time.sleep(max(0.0, t_freeze + timing.stall - time.time()))
     finally:
