@@ -45,7 +45,7 @@ from .hil_processes import BenchRates, SpeedLimits
 SAFETY_FACTOR = 8.0
 PERIOD_GRAIN = 0.05  # [s] the period is rounded up to a multiple of this
 MIN_PERIOD = 0.1  # [s] never faster than the shipped 10 Hz
-MAX_PERIOD = 4.0  # [s] slower than this is no robot computer: the calibration fails instead
+MAX_PERIOD = 3.0  # [s] slower than this is no robot computer: the calibration fails instead
 
 # per control period, as the ODrive defaults are at robotd's shipped 10 Hz (100 ms heartbeat,
 # 10 ms encoder estimates, the project's 0.5 s axis watchdog)

@@ -409,14 +409,23 @@ class FirmwareSim(BenchProcess):
 class Robotd(BenchProcess):
     """`python -m robotd --config FILE [ARGS...]`: the daemon with its real drivers; `state_dir`
     (created) is its $STATE_DIRECTORY, where robotd keeps its persisted safety state (the e-stop
-    latch, the run marker), as systemd's StateDirectory= gives it on the robot."""
+    latch, the run marker), as systemd's StateDirectory= gives it on the robot.
+
+    It runs at nice -5 (where allowed): above the test harness (the test process, python-can's
+    logger, the noise generator, which on a real bench run on another computer), below the twin
+    (the motor controllers and sensors are hardware of their own on the robot). Its planner
+    worker runs 5 steps nicer than robotd (robotd.planning.plan_runner), i.e. at 0.
+    """
+
+    NICENESS = -5
 
     def __init__(self, *, config: Path, args: Sequence[str] = (), state_dir: Path | None = None) -> None:
         env = {}
         if state_dir is not None:
             state_dir.mkdir(parents=True, exist_ok=True)
             env["STATE_DIRECTORY"] = str(state_dir)
-        super().__init__("robotd", [sys.executable, "-m", "robotd", "--config", str(config), *args], env=env)
+        super().__init__("robotd", [sys.executable, "-m", "robotd", "--config", str(config), *args], env=env,
+                         niceness=self.NICENESS)
 
     def freeze(self) -> None:
         """SIGSTOP: the whole process stands still, as if its computer hung."""

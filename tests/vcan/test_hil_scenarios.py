@@ -639,7 +639,7 @@ def test_controller_loss_stops_reports_and_recovers_when_it_returns(bench: Bench
     assert detection <= limit, f"fault {detection:.3f} s after the last heartbeat (limit {limit:.2f} s)"
     bench.watch.wait_for("state", lambda s: s["mode"] == "fault", 30.0, "state mode fault", mark)
     bench.watch.wait_for("health", lambda h: component(h, "motors")["state"] == "fault", 30.0, "health motors fault", mark)
-    time.sleep(1.0)
+    time.sleep(max(1.0, 3.0 * timing.control_period))  # a few cycles' commands (waiting, not timing)
     zero_window = bench.tap.frames(after=fault["stamp_ns"] / 1e9 + timing.control_period)
     commands = [f for f in zero_window if f.cmd == cs.SET_INPUT_VEL]
     assert commands, "robotd stopped commanding (it must keep sending zero)"
