@@ -77,7 +77,11 @@ def main(argv: list[str]) -> int:
     others = [n for n in range(2, 10) if n not in ours]
 
     stop = threading.Event()
-    threading.Thread(target=lambda: (sys.stdin.read(), stop.set()), daemon=True).start()
+    def wait_for_stdin_to_close() -> None:
+        sys.stdin.read()
+        stop.set()
+
+    threading.Thread(target=wait_for_stdin_to_close, daemon=True).start()
 
     sent: Counter[str] = Counter()
     bus = can.Bus(interface="socketcan", channel=args.channel)

@@ -543,7 +543,10 @@ def test_estop_over_zenoh_stops_the_wheels_and_holds_until_resume(bench: Bench) 
     reply = bench.watch.command("estop", {"reason": "hil test"})
     assert reply.status == "accepted", reply
     # Estop frames to both axes within one control period of the request
-    estops = {n: bench.tap.wait_for(lambda f, n=n: f.node == n and f.cmd == cs.ESTOP, 30.0, after=t_request) for n in nodes}
+    def estop_of(node: int) -> cs.Frame:
+        return bench.tap.wait_for(lambda f: f.node == node and f.cmd == cs.ESTOP, 30.0, after=t_request)
+
+    estops = {n: estop_of(n) for n in nodes}
     latency = max(f.t for f in estops.values()) - t_request
     bench.figures["estop.request_to_frames_s"] = round(latency, 4)
     assert latency <= period, f"Estop frames {latency:.3f} s after cmd/estop"
@@ -645,7 +648,9 @@ def test_controller_loss_stops_reports_and_recovers_when_it_returns(bench: Bench
     assert commands, "robotd stopped commanding (it must keep sending zero)"
     assert all(f.input_vel() == 0.0 for f in commands), "non-zero command while the controllers are gone"
     # the robot stands where the controllers left it: the twin starts again there
-    pose = bench.watch.latest("state")["pose"]
+    latest = bench.watch.latest("state")
+    assert latest is not None, "no state from robotd"
+    pose = latest["pose"]
     t_restart = time.time()
     bench.start_sim(scenario_at(bench.tmp / "restart.toml", pose["x"], pose["y"], pose["yaw"])).wait_ready()
     bench.watch.wait_for_event("fault_cleared", timing.leg_timeout, mark)
