@@ -234,24 +234,30 @@ def calibration(request: pytest.FixtureRequest, vcan_channel: str, tmp_path_fact
     tmp = tmp_path_factory.mktemp("hil-calibration")
     choice = rates_choice()
     samples: list[hil_calibration.SpeedSample] = []
+
+    def measure(rates: BenchRates) -> hil_calibration.SpeedSample:
+        sample = hil_calibration.measure_step(_planning_for(tmp, vcan_channel, rates))
+        samples.append(sample)
+        for key, value in sample.as_dict().items():
+            record_testsuite_property(f"calibration{len(samples) - 1}.{key}", value)
+        _say(request.config, f"calibration pass {len(samples) - 1}: Controller.step p50 {sample.step_ms_p50:.1f} ms, "
+             f"p99 {sample.step_ms_p99:.1f} ms, max {sample.step_ms_max:.1f} ms over {sample.steps} steps; "
+             f"python loop {sample.python_loop_s * 1e3:.1f} ms; took {sample.took_s:.1f} s")
+        return sample
+
     if choice == "native":
-        samples.append(hil_calibration.measure_step(_planning_for(tmp, vcan_channel, NATIVE_RATES)))
+        measure(NATIVE_RATES)
         rates = NATIVE_RATES
     else:
         guess = hil_calibration.rates_for(0.5)
-        samples.append(hil_calibration.measure_step(_planning_for(tmp, vcan_channel, guess)))
-        period = hil_calibration.period_for(samples[-1].step_ms_p99)
+        period = hil_calibration.period_for(measure(guess).step_ms_p99)  # CalibrationError: too slow
         if period < guess.control_period:
-            samples.append(hil_calibration.measure_step(_planning_for(tmp, vcan_channel, hil_calibration.rates_for(period))))
-            period = max(period, hil_calibration.period_for(samples[-1].step_ms_p99))
+            second = measure(hil_calibration.rates_for(period))
+            period = max(period, hil_calibration.period_for(second.step_ms_p99))
         rates = hil_calibration.rates_for(period)
     cal = Calibration(choice, rates, samples, planning_choice())
     for name, value in cal.properties().items():
         record_testsuite_property(name, value)
-    for i, sample in enumerate(samples):
-        _say(request.config, f"calibration pass {i}: Controller.step p50 {sample.step_ms_p50:.1f} ms, p99 "
-             f"{sample.step_ms_p99:.1f} ms, max {sample.step_ms_max:.1f} ms over {sample.steps} steps; "
-             f"python loop {sample.python_loop_s * 1e3:.1f} ms; took {sample.took_s:.1f} s")
     limits = rates.limits
     _say(request.config, f"rates ({choice}, safety factor {hil_calibration.SAFETY_FACTOR:g}): control "
          f"{rates.control_rate_hz:g} Hz (period {rates.control_period:g} s), heartbeat {rates.heartbeat_period:g} s "
