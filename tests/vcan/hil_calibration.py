@@ -11,11 +11,12 @@ machine the scenarios then run on (inside the VM: the guest, whose speed varies 
    obstacle and a few sensor returns), driving the first leg from the start towards the goal;
    the global plan is computed once beforehand (in the daemon it runs in a worker process, off the
    loop) and the steps that re-plan are left out. Plus a fixed pure-Python loop as a speed index.
-2. `derive_rates`: the control period is `SAFETY_FACTOR` times the measured step p99 (rounded up
-   to `PERIOD_GRAIN`, never below the shipped 0.1 s); every other clock is a fixed multiple of
-   the period (the ODrive defaults at 10 Hz: heartbeat = one period, encoder estimates = a tenth,
-   axis watchdog = five periods), and the speed limits keep the distance and the turn per period
-   of the VM settings that passed before (0.15 m, 0.3 rad).
+2. `period_for`, `rates_for`: the control period is `SAFETY_FACTOR` times the measured step p99
+   (rounded up to `PERIOD_GRAIN`, never below the shipped 0.1 s, CalibrationError above
+   `MAX_PERIOD`); every other clock is a fixed multiple of the period (the ODrive defaults at
+   10 Hz: heartbeat = one period, encoder estimates = a tenth, axis watchdog = five periods; the
+   twin's tick and the ultrasonic max age follow too), and the speed limits keep the distance and
+   the turn per period (`DISTANCE_PER_PERIOD`, `TURN_PER_PERIOD`).
 
 Natively (a kernel with vcan) the bench keeps the shipped 10 Hz and the ODrive defaults unless
 HIL_RATES=calibrated; the calibration still runs there and is recorded.
