@@ -3,8 +3,14 @@
 from .config import MountPose, UltrasonicConfig, UltrasonicSensorConfig, paper_layout
 from .driver import UltrasonicDriver, UltrasonicPort, UltrasonicReading
 from .frame import FrameParser, checksum, encode_frame
+from .plausibility import Doubt, Plausibility, PlausibilityParams, Sample, Verdict
 
 __all__ = [
+    "Doubt",
+    "Plausibility",
+    "PlausibilityParams",
+    "Sample",
+    "Verdict",
     "FrameParser",
     "MountPose",
     "UltrasonicConfig",

@@ -11,16 +11,19 @@ import math
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from .plausibility import PlausibilityParams
+
 
 class _Model(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    # allow_inf_nan=False: a NaN mount or range would silently blind a sensor; it is a config error
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
 
 class MountPose(_Model):
     """Where a sensor sits on the robot and where its beam axis points, in base_link."""
 
-    x: float = Field(description="forward offset from the base_link origin [m]")
-    y: float = Field(description="leftward offset from the base_link origin [m]")
+    x: float = Field(ge=-10, le=10, description="forward offset from the base_link origin [m]")
+    y: float = Field(ge=-10, le=10, description="leftward offset from the base_link origin [m]")
     yaw: float = Field(0.0, ge=-math.pi, le=math.pi, description="beam axis, counter-clockwise from x [rad]")
 
 
@@ -36,9 +39,9 @@ class UltrasonicSensorConfig(_Model):
         math.radians(15.0), gt=0, lt=math.pi / 2, description="half-angle of the beam cone [rad]"
     )
     min_range: float = Field(0.2, ge=0, description="readings below this are not trusted [m]")
-    max_range: float = Field(4.0, gt=0, description="readings beyond this mean nothing in range [m]")
-    stale_after: float = Field(0.5, gt=0, description="seconds without a frame before the sensor is stale")
-    baudrate: int = Field(9600, gt=0, description="serial bit rate [bit/s]")
+    max_range: float = Field(4.0, gt=0, le=20, description="readings beyond this mean nothing in range [m]")
+    stale_after: float = Field(0.5, gt=0, le=60, description="seconds without a frame before the sensor is stale")
+    baudrate: int = Field(9600, gt=0, le=4_000_000, description="serial bit rate [bit/s]")
 
     @model_validator(mode="after")
     def _check_range(self) -> "UltrasonicSensorConfig":
@@ -64,9 +67,12 @@ class UltrasonicConfig(_Model):
     """The daemon's [ultrasonic] section: every sensor plus the reopen back-off of the ports."""
 
     sensors: list[UltrasonicSensorConfig] = Field(default_factory=paper_layout)
-    reopen_initial: float = Field(0.2, gt=0, description="first delay before reopening a lost port [s]")
-    reopen_max: float = Field(5.0, gt=0, description="longest delay between reopen attempts [s]")
-    read_chunk: int = Field(4096, ge=4, description="most bytes read from a port per wake-up")
+    reopen_initial: float = Field(0.2, gt=0, le=60, description="first delay before reopening a lost port [s]")
+    reopen_max: float = Field(5.0, gt=0, le=600, description="longest delay between reopen attempts [s]")
+    read_chunk: int = Field(4096, ge=4, le=1 << 20, description="most bytes read from a port per wake-up")
+    plausibility: PlausibilityParams = Field(
+        default_factory=PlausibilityParams, description="limits of what a surface and a healthy line can do"
+    )
 
     @model_validator(mode="after")
     def _check(self) -> "UltrasonicConfig":

@@ -17,7 +17,7 @@ import asyncio
 import math
 import time
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -27,11 +27,14 @@ from hal.health import Health
 
 from .config import UltrasonicConfig, UltrasonicSensorConfig
 from .frame import FrameParser
+from .plausibility import Doubt, Plausibility, PlausibilityParams, Sample, Verdict
 
 ReadingStatus = Literal["ok", "beyond_max", "below_min"]
 
 # Which FrameParser counters are mirrored into Health under which key.
 _PARSER_COUNTERS = ("bad_checksum", "skipped_bytes")
+# The doubts the port's own checker decides (the camera cross-check is set from outside).
+_OWN_DOUBTS = tuple(d for d in Doubt if d is not Doubt.CAMERA_DISAGREES)
 
 
 @dataclass(frozen=True)
@@ -63,7 +66,10 @@ class UltrasonicPort:
     """One sensor on one serial port, read from an asyncio loop.
 
     `health` counters: updates (good frames), bad_checksum, skipped_bytes, below_min, beyond_max,
-    opens, open_failures, read_errors. `health.fault` holds the reason while the port is down.
+    opens, open_failures, read_errors, held (a jump away waiting for confirmation),
+    rejected_implausible (readings the plausibility checker refused). `health.fault` holds the
+    reason while the port is down; `health.degraded_reason()` why its data is doubted
+    (hal.ultrasonic.plausibility). `latest` is the newest *accepted* reading.
     """
 
     def __init__(
@@ -74,10 +80,14 @@ class UltrasonicPort:
         reopen_max: float = 5.0,
         read_chunk: int = 4096,
         clock: Callable[[], float] = time.monotonic,
+        plausibility: PlausibilityParams | None = None,
     ) -> None:
         self.config = config
         self.health = Health(name=f"ultrasonic.{config.name}", stale_after=config.stale_after)
         self.parser = FrameParser()
+        m = config.mount
+        self.checker = Plausibility(plausibility or PlausibilityParams(), (m.x, m.y, m.yaw))
+        self._held: tuple[Sample, UltrasonicReading] | None = None
         self.latest: UltrasonicReading | None = None
         self._reopen_initial = reopen_initial
         self._reopen_max = reopen_max
@@ -126,16 +136,56 @@ class UltrasonicPort:
         without a pty. Returns the readings decoded from this chunk, oldest first.
         """
         stamp = self._clock() if now is None else now
-        readings = [self._reading(mm, stamp) for mm in self.parser.feed(data)]
-        for key in _PARSER_COUNTERS:
-            delta = self.parser.counters[key] - self._reported[key]
-            if delta:
-                self.health.count(key, delta)
-                self._reported[key] += delta
+        decoded = [self._reading(mm, stamp) for mm in self.parser.feed(data)]
+        deltas: dict[str, int] = {}
+        for key in (*_PARSER_COUNTERS, "frames"):
+            deltas[key] = self.parser.counters[key] - self._reported[key]
+            self._reported[key] += deltas[key]
+            if deltas[key] and key in _PARSER_COUNTERS:
+                self.health.count(key, deltas[key])
+        self.checker.bytes_seen(stamp, len(data), deltas["skipped_bytes"], deltas["frames"], deltas["bad_checksum"])
+        readings: list[UltrasonicReading] = []
+        for reading in decoded:
+            readings.extend(self._judge(reading))
+        if decoded:
+            self._backoff = self._reopen_initial
         if readings:
             self.latest = readings[-1]
-            self._backoff = self._reopen_initial
+        self._refresh_doubts(stamp)
         return readings
+
+    def _judge(self, reading: UltrasonicReading) -> list[UltrasonicReading]:
+        """The readings the plausibility checker lets through now (a confirmed held one first)."""
+        sample = Sample(reading.stamp, reading.perception_range)
+        by_sample = {id(sample): reading}
+        if self._held is not None:
+            by_sample[id(self._held[0])] = self._held[1]
+        self._held = None
+        out: list[UltrasonicReading] = []
+        for judged, verdict in self.checker.judge(sample):
+            r = by_sample.get(id(judged), reading)
+            if verdict is Verdict.ACCEPT:
+                out.append(r)
+            elif verdict is Verdict.HOLD:
+                self._held = (judged, r)
+                self.health.count("held")
+            else:
+                self.health.count("rejected_implausible")
+        return out
+
+    def motion(self, t: float, v: float, w: float) -> None:
+        """The robot's twist from odometry at time t [s] (base_link, v [m/s], w [rad/s]); the
+        plausibility checks need it (a value frozen while the robot moves, motion-bounded jumps)."""
+        self.checker.motion(t, v, w)
+        self._refresh_doubts(t)
+
+    def _refresh_doubts(self, now: float) -> None:
+        doubts = self.checker.doubts(now)
+        for d in _OWN_DOUBTS:
+            if d in doubts:
+                self.health.set_degraded(d.value, doubts[d])
+            else:
+                self.health.clear_degraded(d.value)
 
     def _reading(self, mm: int, stamp: float) -> UltrasonicReading:
         cfg = self.config
@@ -185,6 +235,8 @@ class UltrasonicPort:
             return
         self._serial, self._fd = ser, fd
         self.parser.reset()
+        self.checker.restart()
+        self._held = None
         self.health.count("opens")
         self.health.clear_fault()
 
@@ -245,6 +297,7 @@ class UltrasonicDriver:
                 reopen_max=config.reopen_max,
                 read_chunk=config.read_chunk,
                 clock=clock,
+                plausibility=config.plausibility,
             )
             for s in config.sensors
         }
@@ -271,12 +324,43 @@ class UltrasonicDriver:
 
     def ranges(self, now: float | None = None) -> dict[str, float]:
         """Per sensor what perception takes: metres, inf (nothing within max_range) or nan
-        (stale, never heard, or a blind-zone reading: no information)."""
+        (stale, never heard, or a blind-zone reading: no information). A degraded sensor's
+        "nothing in range" is nan too: a doubted sensor never shows free space (its echoes are
+        kept: an obstacle that may not be there is the safe side)."""
         t = self._clock() if now is None else now
         out: dict[str, float] = {}
         for name, port in self.ports.items():
             r = port.fresh(t)
-            out[name] = math.nan if r is None else r.perception_range
+            value = math.nan if r is None else r.perception_range
+            if math.isinf(value) and port.health.degraded_reason(t) is not None:
+                value = math.nan
+            out[name] = value
+        return out
+
+    def motion(self, t: float, v: float, w: float) -> None:
+        """Hand the robot's twist (base_link, v [m/s], w [rad/s], from odometry) at time t [s] to
+        every sensor's plausibility checker; once per control cycle."""
+        for port in self.ports.values():
+            port.motion(t, v, w)
+
+    def cross_check(self, doubts: Mapping[str, str]) -> None:
+        """Doubts from outside the driver, by sensor name (e.g. perception: the camera sees an
+        obstacle in this sensor's cone that the sensor does not report); sensors not named are
+        cleared of that doubt."""
+        for name, port in self.ports.items():
+            if name in doubts:
+                port.health.set_degraded(Doubt.CAMERA_DISAGREES.value, doubts[name])
+            else:
+                port.health.clear_degraded(Doubt.CAMERA_DISAGREES.value)
+
+    def degraded(self, now: float | None = None) -> dict[str, str]:
+        """Health name -> reason for every sensor whose data is doubted right now."""
+        t = self._clock() if now is None else now
+        out: dict[str, str] = {}
+        for port in self.ports.values():
+            reason = port.health.degraded_reason(t)
+            if reason is not None:
+                out[port.health.name] = reason
         return out
 
     def health(self) -> list[Health]:

@@ -45,7 +45,7 @@ from robotd.planning.obstacles import ObstacleSet
 from .clustering import cluster_labels
 from .clustering import fit_circles as default_fit_circles
 from .tracker import ObstacleTracker, TrackerParams
-from .ultrasonic import UltrasonicArray, arc_circles, arcs_explained, beam_free, beam_points
+from .ultrasonic import UltrasonicArray, arc_circles, arcs_explained, beam_free_by_sensor, beam_points, camera_disagreement
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -87,6 +87,20 @@ class PerceptionParams(BaseModel):
         description="extra radius for sensor noise [m]; the paper's 10-20 % margin is already added by the "
         "planner (RobotParams.safety_margin inflates every obstacle), so the default adds nothing more",
     )
+    far_clear_sources: int = Field(
+        2,
+        ge=1,
+        le=8,
+        description="'nothing in range' shows a tracked obstacle's place free only where this many ultrasonic "
+        "cones agree (or the camera saw it free): one stuck 'far' sensor must not erase obstacles",
+    )
+    camera_disagree_cycles: int = Field(
+        3, ge=1, le=100, description="camera cycles in a row in which a sensor missed what the camera saw "
+        "before the sensor is doubted",
+    )
+    camera_disagree_tolerance: float = Field(
+        0.3, ge=0, le=4, description="a camera point this much closer than a sensor's answer is a miss [m]"
+    )
     tracker: TrackerParams = TrackerParams()
 
 
@@ -111,7 +125,8 @@ class PerceptionPipeline:
     """Ultrasonic + camera -> tracked obstacles. See the module docstring for the steps.
 
     sensors: the ultrasonic sensors' configs (mount poses, cones, limits); fit_circles: the circle fitter (default: robotd.perception.clustering's).
-    `stats` counts rejected input by reason; `last` is the latest `PerceptionFrame`.
+    `stats` counts rejected input by reason; `last` is the latest `PerceptionFrame`; `doubts`
+    names the ultrasonic sensors the camera contradicts (sensor name -> reason), for their health.
     """
 
     def __init__(
@@ -126,6 +141,8 @@ class PerceptionPipeline:
         self.fit_circles: CircleFitter = fit_circles or default_fit_circles
         self.stats: Counter[str] = Counter()
         self.last: PerceptionFrame | None = None
+        self.doubts: dict[str, str] = {}
+        self._disagree = np.zeros(len(self.array), dtype=np.int64)
 
     def reset(self) -> None:
         self.tracker.reset()
@@ -182,6 +199,7 @@ class PerceptionPipeline:
         observe_velocity = np.zeros(radii.shape[0], dtype=bool)
         if cam is not None:
             observe_velocity[: cam_radii.shape[0]] = self._whole_clusters(cam, cam_centres)
+            self._cross_check(ranges, pose_arr, cam)
         visible = self._visibility(ranges, pose_arr, camera_visible if cam is not None else None)
         obstacles = self.tracker.update(t, centres, radii, visible, observe_velocity)
         self._record(t, ranges, us_points, dropped, cam, centres, radii, observe_velocity, obstacles, start, notes)
@@ -256,17 +274,40 @@ class PerceptionPipeline:
         owner = labels[np.argmin(d2, axis=1)]
         return np.bincount(owner, minlength=int(labels.max()) + 1)[owner] == 1
 
+    def _cross_check(self, ranges: FloatArray, pose: FloatArray, cam: FloatArray) -> None:
+        """Per sensor: did it miss, this camera cycle, an obstacle the camera located in its cone?
+        After camera_disagree_cycles in a row the sensor is in `doubts`."""
+        p = self.params
+        missed = camera_disagreement(self.array, ranges, pose, cam, p.camera_disagree_tolerance)
+        self._disagree = np.where(missed, self._disagree + 1, 0)
+        self.stats["camera_disagreements"] += int(missed.sum())
+        doubts: dict[str, str] = {}
+        for i in np.flatnonzero(self._disagree >= p.camera_disagree_cycles):
+            name = self.array.names[i]
+            answer = "nothing in range" if np.isposinf(ranges[i]) else f"{ranges[i]:.2f} m"
+            doubts[name] = f"answered {answer} for {int(self._disagree[i])} camera cycles while the camera saw an obstacle closer in its cone"
+        self.doubts = doubts
+
     def _visibility(
         self, ranges: FloatArray, pose: FloatArray, camera_visible: ArrayLike | None
     ) -> Callable[[FloatArray], BoolArray]:
+        """Where a missing detection counts as a miss: inside an ultrasonic cone short of its echo,
+        inside the camera's free floor, or inside 'nothing in range' cones only where
+        far_clear_sources of them agree (one stuck 'far' sensor never clears a track)."""
         margin = self.params.free_space_margin
         region = self._camera_region(camera_visible, margin)
+        far = np.isposinf(ranges)
+        need = self.params.far_clear_sources
 
         def visible(q: FloatArray) -> BoolArray:
-            seen = beam_free(self.array, ranges, pose, q, margin)
+            free = beam_free_by_sensor(self.array, ranges, pose, q, margin)
+            seen = free[:, ~far].any(axis=1)
             if region is not None:
                 seen |= np.asarray(shapely.contains_xy(region, q[:, 0], q[:, 1]), dtype=bool)
-            return seen
+            far_votes = free[:, far].sum(axis=1)
+            unconfirmed = ~seen & (far_votes > 0) & (far_votes < need)
+            self.stats["far_clear_unconfirmed"] += int(unconfirmed.sum())
+            return seen | (far_votes >= need)
 
         return visible
 

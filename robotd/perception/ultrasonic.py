@@ -41,6 +41,12 @@ class UltrasonicArray:
 
     @staticmethod
     def from_configs(sensors: Sequence[UltrasonicSensorConfig]) -> "UltrasonicArray":
+        """Raises ValueError for a non-finite mount, cone or range (a NaN mount would silently
+        blind the sensor: every comparison with it is False)."""
+        for s in sensors:
+            values = (s.mount.x, s.mount.y, s.mount.yaw, s.cone_half_angle, s.min_range, s.max_range)
+            if not all(math.isfinite(v) for v in values):
+                raise ValueError(f"ultrasonic sensor {s.name!r}: mount, cone and range must be finite, got {values}")
         return UltrasonicArray(
             names=tuple(s.name for s in sensors),
             mounts=np.array([[s.mount.x, s.mount.y, s.mount.yaw] for s in sensors], dtype=float).reshape(-1, 3),
@@ -110,29 +116,76 @@ def free_space_limits(array: UltrasonicArray, ranges: ArrayLike, margin: float) 
     return limit
 
 
-def beam_free(
+def beam_free_by_sensor(
     array: UltrasonicArray, ranges: ArrayLike, pose: ArrayLike, points: ArrayLike, margin: float = 0.15
 ) -> BoolArray:
-    """(N,) True for world-frame points [m] that some sensor's beam shows to be empty: inside its
+    """(N, S) True where sensor s's beam shows world-frame point n [m] to be empty: inside its
     cone, beyond its min_range, and short of `free_space_limits`."""
     p = np.asarray(points, dtype=float).reshape(-1, 2)
+    out = np.zeros((p.shape[0], len(array)), dtype=bool)
     if p.shape[0] == 0 or len(array) == 0:
-        return np.zeros(p.shape[0], dtype=bool)
+        return out
     limit = free_space_limits(array, ranges, margin)
     known = np.isfinite(limit)
     if not known.any():
-        return np.zeros(p.shape[0], dtype=bool)
+        return out
     poses = array.sensor_poses(pose)[known]
     rel = p[:, None, :] - poses[None, :, :2]  # (N, S', 2)
     rho = np.hypot(rel[..., 0], rel[..., 1])
     bearing = np.arctan2(rel[..., 1], rel[..., 0]) - poses[None, :, 2]
     bearing = (bearing + np.pi) % (2.0 * np.pi) - np.pi
-    inside = (
+    out[:, known] = (
         (np.abs(bearing) <= array.half_angles[known])
         & (rho >= array.min_range[known])
         & (rho <= limit[known])
     )
-    return inside.any(axis=1)
+    return out
+
+
+def beam_free(
+    array: UltrasonicArray, ranges: ArrayLike, pose: ArrayLike, points: ArrayLike, margin: float = 0.15
+) -> BoolArray:
+    """(N,) True for world-frame points [m] that some sensor's beam shows to be empty (see
+    `beam_free_by_sensor`)."""
+    return beam_free_by_sensor(array, ranges, pose, points, margin).any(axis=1)
+
+
+def camera_disagreement(
+    array: UltrasonicArray,
+    ranges: ArrayLike,
+    pose: ArrayLike,
+    points: ArrayLike,
+    tolerance: float,
+    min_points: int = 3,
+    cone_fraction: float = 0.7,
+) -> BoolArray:
+    """(S,) True for sensors that missed what the camera located: at least min_points of the
+    camera's floor points [m, world frame] lie well inside the cone (cone_fraction of the
+    half-angle), beyond min_range and closer than the sensor's answer by more than tolerance
+    (an echo) or within max_range - tolerance (nothing in range). nan ranges (no information)
+    never disagree."""
+    r = np.asarray(ranges, dtype=float)
+    p = np.asarray(points, dtype=float).reshape(-1, 2)
+    out = np.zeros(len(array), dtype=bool)
+    if p.shape[0] == 0 or len(array) == 0:
+        return out
+    answer = np.where(np.isposinf(r), array.max_range, r)
+    known = np.isfinite(answer)
+    if not known.any():
+        return out
+    idx = np.flatnonzero(known)
+    poses = array.sensor_poses(pose)[idx]
+    rel = p[:, None, :] - poses[None, :, :2]
+    rho = np.hypot(rel[..., 0], rel[..., 1])
+    bearing = np.arctan2(rel[..., 1], rel[..., 0]) - poses[None, :, 2]
+    bearing = (bearing + np.pi) % (2.0 * np.pi) - np.pi
+    inside = (
+        (np.abs(bearing) <= cone_fraction * array.half_angles[idx])
+        & (rho >= array.min_range[idx] + tolerance)
+        & (rho < answer[idx] - tolerance)
+    )
+    out[idx] = inside.sum(axis=0) >= min_points
+    return out
 
 
 def arcs_explained(

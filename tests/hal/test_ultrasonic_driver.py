@@ -17,6 +17,7 @@ from pydantic import ValidationError
 
 from hal.ultrasonic import (
     MountPose,
+    PlausibilityParams,
     UltrasonicConfig,
     UltrasonicDriver,
     UltrasonicPort,
@@ -118,7 +119,8 @@ def test_stream_joined_mid_frame(line: RawPty) -> None:
 
 def test_corrupted_stream_is_counted_and_dropped(line: RawPty) -> None:
     async def body() -> None:
-        port = UltrasonicPort(sensor(line.path))
+        # the parser's path alone: the jumps of this stream are the plausibility checker's (test_ultrasonic_plausibility)
+        port = UltrasonicPort(sensor(line.path), plausibility=PlausibilityParams(enabled=False))
         port.start()
         try:
             bad = bytearray(encode_frame(3000))

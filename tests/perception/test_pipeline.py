@@ -138,14 +138,53 @@ def test_camera_down_forgets_nothing() -> None:
     assert len(out) == 1
 
 
-def test_ultrasonic_free_space_forgets_but_no_information_does_not() -> None:
-    for after, kept in ((math.inf, False), (math.nan, True)):
-        pp = pipeline()
-        for k in range(5):
-            pp.update(k * DT, [0.0, 0.0, 0.0], {**NONE, "left": 1.0})
-        for k in range(5, 10):
-            out = pp.update(k * DT, [0.0, 0.0, 0.0], {**NONE, "left": after})
-        assert (len(out) > 0) == kept, after
+@pytest.mark.parametrize(
+    ("after", "sources", "kept"),
+    [
+        (2.5, 2, False),  # an echo beyond the track: the cone short of it is free, the track goes
+        (math.nan, 2, True),  # no information forgets nothing
+        (math.inf, 2, True),  # one 'far' sensor alone (stuck far?) never erases a track
+        (math.inf, 1, False),  # ... unless the configuration trusts a single 'far' cone
+    ],
+)
+def test_ultrasonic_free_space_forgets_only_with_agreement(after: float, sources: int, kept: bool) -> None:
+    pp = pipeline(far_clear_sources=sources)
+    for k in range(5):
+        pp.update(k * DT, [0.0, 0.0, 0.0], {**NONE, "left": 1.0})
+    for k in range(5, 10):
+        out = pp.update(k * DT, [0.0, 0.0, 0.0], {**NONE, "left": after})
+    near = np.hypot(out.center[:, 0], out.center[:, 1] - 0.2) < 1.5  # the tracks of the 1 m echo
+    assert bool(near.any()) == kept
+    if math.isinf(after) and kept:
+        assert pp.stats["far_clear_unconfirmed"] > 0  # the refused clearing is counted
+
+
+def test_stuck_far_sensor_does_not_erase_but_the_camera_does() -> None:
+    pp = pipeline()
+    for k in range(5):
+        pp.update(k * DT, [0.0, 0.0, 0.0], {**NONE, "front_left": 2.0})
+    assert len(pp.tracker.obstacles()) > 0
+    for k in range(5, 10):  # the sensor says 'far' (stuck?), nothing else looks: kept
+        out = pp.update(k * DT, [0.0, 0.0, 0.0], NONE)
+    assert len(out) > 0
+    for k in range(10, 15):  # the camera sees the place free: gone
+        out = pp.update(k * DT, [0.0, 0.0, 0.0], NONE, np.zeros((0, 2)), camera_visible=fan((0.25, 0.0), 0.0))
+    assert len(out) == 0
+
+
+def test_camera_contradicting_a_far_sensor_doubts_it() -> None:
+    pp = pipeline()
+    view = (0.25, 0.0)
+    obstacle = near_side((2.0, 0.2), 0.3, view)  # in front_left's cone, well within range
+    for k in range(2):
+        pp.update(k * DT, [0.0, 0.0, 0.0], NONE, obstacle, camera_visible=fan(view, 0.0))
+    assert pp.doubts == {}  # not yet: a few cycles in a row are needed
+    for k in range(2, 5):
+        pp.update(k * DT, [0.0, 0.0, 0.0], NONE, obstacle, camera_visible=fan(view, 0.0))
+    assert "front_left" in pp.doubts and "nothing in range" in pp.doubts["front_left"]
+    assert "left" not in pp.doubts and "right" not in pp.doubts
+    pp.update(0.5, [0.0, 0.0, 0.0], {**NONE, "front_left": 1.35}, obstacle, camera_visible=fan(view, 0.0))
+    assert "front_left" not in pp.doubts  # the sensor agrees again
 
 
 def test_extra_margin_is_added_to_fitted_radii() -> None:
