@@ -41,9 +41,9 @@ class PlausibilityParams(BaseModel):
 
     enabled: bool = Field(True, description="doubt the readings at all")
     max_surface_speed: float = Field(
-        1.5, ge=0, le=10, description="fastest a surface moves along a beam on its own [m/s]"
+        1.0, ge=0, le=10, description="fastest a surface moves along a beam on its own [m/s]"
     )
-    jump_tolerance: float = Field(0.15, ge=0, le=4, description="range noise allowed on top of motion [m]")
+    jump_tolerance: float = Field(0.05, ge=0, le=4, description="range noise allowed on top of motion [m]")
     hold_max_age: float = Field(
         0.5, gt=0, le=5, description="a held reading with no next reading within this is dropped [s]"
     )

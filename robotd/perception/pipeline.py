@@ -101,6 +101,15 @@ class PerceptionParams(BaseModel):
     camera_disagree_tolerance: float = Field(
         0.3, ge=0, le=4, description="a camera point this much closer than a sensor's answer is a miss [m]"
     )
+    range_rate_samples: int = Field(
+        5, ge=2, le=50, description="echoes of one sensor in a row for a range-rate (velocity) estimate"
+    )
+    range_rate_min_speed: float = Field(
+        0.1, ge=0, le=5, description="a motion-compensated range rate below this is a static surface [m/s]"
+    )
+    range_rate_max_step: float = Field(
+        0.3, gt=0, le=4, description="an echo that moves more than this between readings starts a new history [m]"
+    )
     tracker: TrackerParams = TrackerParams()
 
 
@@ -143,6 +152,7 @@ class PerceptionPipeline:
         self.last: PerceptionFrame | None = None
         self.doubts: dict[str, str] = {}
         self._disagree = np.zeros(len(self.array), dtype=np.int64)
+        self._echo_hist: list[list[tuple[float, float, float, float]]] = [[] for _ in range(len(self.array))]
 
     def reset(self) -> None:
         self.tracker.reset()
@@ -196,12 +206,19 @@ class PerceptionPipeline:
         )
         centres = np.concatenate([cam_centres, us_centres])
         radii = np.concatenate([cam_radii, us_radii])
+        rates = self._range_rates(t, ranges, pose_arr)
+        hints = np.full((radii.shape[0], 2), np.nan)
+        us_sensor = us_circle_sensor[keep]
+        if us_sensor.size:
+            yaw = self.array.sensor_poses(pose_arr)[us_sensor, 2]
+            rate = rates[us_sensor]
+            hints[cam_radii.shape[0]:] = np.column_stack([rate * np.cos(yaw), rate * np.sin(yaw)])
         observe_velocity = np.zeros(radii.shape[0], dtype=bool)
         if cam is not None:
             observe_velocity[: cam_radii.shape[0]] = self._whole_clusters(cam, cam_centres)
             self._cross_check(ranges, pose_arr, cam)
         visible = self._visibility(ranges, pose_arr, camera_visible if cam is not None else None)
-        obstacles = self.tracker.update(t, centres, radii, visible, observe_velocity)
+        obstacles = self.tracker.update(t, centres, radii, visible, observe_velocity, hints)
         self._record(t, ranges, us_points, dropped, cam, centres, radii, observe_velocity, obstacles, start, notes)
         return obstacles
 
@@ -273,6 +290,41 @@ class PerceptionPipeline:
         d2 = ((points[None, :, :] - centres[:, None, :]) ** 2).sum(axis=-1)
         owner = labels[np.argmin(d2, axis=1)]
         return np.bincount(owner, minlength=int(labels.max()) + 1)[owner] == 1
+
+    def _range_rates(self, t: float, ranges: FloatArray, pose: FloatArray) -> FloatArray:
+        """(S,) each sensor's surface velocity along its beam axis [m/s] (negative: approaching),
+        nan when unknown or insignificant. For a static surface the range changes by minus the
+        sensor's displacement along the beam, so the compensated range c = r + (S - S0) . u stays
+        put; its least-squares slope over the last range_rate_samples echoes is the surface's
+        own speed along the beam. An arc slides along a wall with the robot, but its range along
+        the beam does not move with it: this is the velocity an ultrasonic-only track can have."""
+        p = self.params
+        poses = self.array.sensor_poses(pose)
+        out = np.full(len(self.array), np.nan)
+        echo = self.array.echoes(ranges)
+        for i in range(len(self.array)):
+            hist = self._echo_hist[i]
+            if not echo[i]:
+                hist.clear()
+                continue
+            sample = (float(t), float(ranges[i]), float(poses[i, 0]), float(poses[i, 1]))
+            if hist and (abs(hist[-1][1] - sample[1]) > p.range_rate_max_step or t - hist[-1][0] > 0.5
+                         or t <= hist[-1][0]):
+                hist.clear()
+            hist.append(sample)
+            del hist[: -p.range_rate_samples]
+            if len(hist) < p.range_rate_samples:
+                continue
+            h = np.asarray(hist)
+            u = np.array([math.cos(poses[i, 2]), math.sin(poses[i, 2])])
+            comp = h[:, 1] + (h[:, 2:4] - h[0, 2:4]) @ u
+            tt = h[:, 0] - h[:, 0].mean()
+            slope = float((tt * (comp - comp.mean())).sum() / max((tt * tt).sum(), 1e-12))
+            if slope <= -p.range_rate_min_speed:  # approaching only: a wall grazed by the cone's edge
+                # keeps its range while the robot drives along it, which reads as receding
+                out[i] = slope
+                self.stats["range_rate_hints"] += 1
+        return out
 
     def _cross_check(self, ranges: FloatArray, pose: FloatArray, cam: FloatArray) -> None:
         """Per sensor: did it miss, this camera cycle, an obstacle the camera located in its cone?

@@ -63,6 +63,9 @@ class TrackerParams(BaseModel):
     max_speed: float = Field(3.0, gt=0, description="reported speeds are clamped to this [m/s]")
     radius_gain: float = Field(0.5, gt=0, le=1, description="weight of a new detection's radius")
     max_tracks: int = Field(256, ge=1, description="tracks kept at most (the least recently seen go first)")
+    hint_max_age: float = Field(
+        0.5, gt=0, le=10, description="a velocity hint (e.g. an ultrasonic range rate) is reported this long [s]"
+    )
 
 
 @dataclass(frozen=True)
@@ -119,6 +122,8 @@ class ObstacleTracker:
         self._misses = np.zeros(n, dtype=np.int64)
         self._last_seen = np.zeros(n)
         self._confirmed = np.zeros(n, dtype=bool)
+        self._hint = np.full((n, 2), np.nan)
+        self._hint_t = np.full(n, -np.inf)
 
     def reset(self) -> None:
         """Forget every track (e.g. after the robot was relocalised)."""
@@ -136,13 +141,17 @@ class ObstacleTracker:
         radii: ArrayLike,
         visible: Visibility | None = None,
         observe_velocity: ArrayLike | None = None,
+        velocity_hint: ArrayLike | None = None,
     ) -> ObstacleSet:
         """Advance to time t [s] with this cycle's detections and return `obstacles()`.
 
         centres (K, 2) [m] and radii (K,) [m] in the world frame; visible: where the sensors could
         see this cycle (None: nowhere, so nothing is forgotten except by age); observe_velocity
-        (K,) bool, default all True. Bad rows (non-finite, negative radius) are dropped and
-        counted in `stats`; a bad or backwards time is counted and treated as no elapsed time.
+        (K,) bool, default all True; velocity_hint (K, 2) [m/s], nan rows for none: a velocity
+        measured otherwise (e.g. an ultrasonic range rate along its beam), reported for a track
+        whose filtered velocity is not significant, for `hint_max_age` after its last hint. Bad
+        rows (non-finite, negative radius) are dropped and counted in `stats`; a bad or
+        backwards time is counted and treated as no elapsed time.
         """
         if not np.isfinite(t):
             self.stats["bad_time"] += 1
@@ -152,7 +161,12 @@ class ObstacleTracker:
             self.stats["time_regressed"] += 1
             dt = 0.0
         self._t = t if self._t is None else max(self._t, t)
-        c, r, obs_vel = self._clean(centres, radii, observe_velocity)
+        try:
+            k = int(np.size(np.asarray(radii, dtype=float)))
+        except (TypeError, ValueError):
+            k = 0
+        hint = self._hints(velocity_hint, k)
+        c, r, obs_vel, hint = self._clean(centres, radii, observe_velocity, hint)
         self.stats["cycles"] += 1
         self.stats["detections"] += len(r)
 
@@ -162,6 +176,11 @@ class ObstacleTracker:
         if matched.any():
             self._correct(np.flatnonzero(matched), c[det_for_track[matched]], r[det_for_track[matched]],
                           obs_vel[det_for_track[matched]], t)
+            rows = np.flatnonzero(matched)
+            h = hint[det_for_track[matched]]
+            has = np.isfinite(h).all(axis=1)
+            self._hint[rows[has]] = h[has]
+            self._hint_t[rows[has]] = t
         unmatched = np.flatnonzero(~matched)
         if unmatched.size and visible is not None:
             seen = np.asarray(visible(self._pos[unmatched]), dtype=bool).reshape(-1)
@@ -170,12 +189,24 @@ class ObstacleTracker:
             else:
                 self.stats["bad_visibility"] += 1
         self._forget(t)
-        self._spawn(c[track_for_det < 0], r[track_for_det < 0], t)
+        self._spawn(c[track_for_det < 0], r[track_for_det < 0], t, hint[track_for_det < 0])
         return self.obstacles()
 
+    def _hints(self, velocity_hint: ArrayLike | None, k: int) -> FloatArray:
+        if velocity_hint is None:
+            return np.full((k, 2), np.nan)
+        try:
+            h = np.asarray(velocity_hint, dtype=float).reshape(-1, 2)
+        except (TypeError, ValueError):
+            h = np.zeros((0, 2))
+        if h.shape[0] != k:
+            self.stats["bad_velocity_hints"] += 1
+            return np.full((k, 2), np.nan)
+        return h
+
     def _clean(
-        self, centres: ArrayLike, radii: ArrayLike, observe_velocity: ArrayLike | None
-    ) -> tuple[FloatArray, FloatArray, BoolArray]:
+        self, centres: ArrayLike, radii: ArrayLike, observe_velocity: ArrayLike | None, hint: FloatArray
+    ) -> tuple[FloatArray, FloatArray, BoolArray, FloatArray]:
         try:
             c = np.asarray(centres, dtype=float).reshape(-1, 2)
             r = np.asarray(radii, dtype=float).reshape(-1)
@@ -184,15 +215,15 @@ class ObstacleTracker:
                 if observe_velocity is None
                 else np.asarray(observe_velocity, dtype=bool).reshape(-1)
             )
-            if c.shape[0] != r.shape[0] or ov.shape[0] != r.shape[0]:
+            if c.shape[0] != r.shape[0] or ov.shape[0] != r.shape[0] or hint.shape[0] != r.shape[0]:
                 raise ValueError("detection arrays disagree in length")
         except (TypeError, ValueError):
             self.stats["bad_detections"] += 1
-            return np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=bool)
+            return np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=bool), np.zeros((0, 2))
         good = np.isfinite(c).all(axis=1) & np.isfinite(r) & (r >= 0)
         if not good.all():
             self.stats["dropped_detections"] += int((~good).sum())
-        return c[good], r[good], ov[good]
+        return c[good], r[good], ov[good], hint[good]
 
     def _predict(self, dt: float) -> None:
         if dt == 0.0 or len(self) == 0:
@@ -255,7 +286,7 @@ class ObstacleTracker:
             self.stats["dropped_tentative"] += int((drop & ~self._confirmed).sum())
             self._keep(np.flatnonzero(~drop))
 
-    def _spawn(self, c: FloatArray, r: FloatArray, t: float) -> None:
+    def _spawn(self, c: FloatArray, r: FloatArray, t: float, hint: FloatArray) -> None:
         n = c.shape[0]
         if n == 0:
             return
@@ -274,6 +305,9 @@ class ObstacleTracker:
         self._misses = np.concatenate([self._misses, np.zeros(n, dtype=np.int64)])
         self._last_seen = np.concatenate([self._last_seen, np.full(n, t)])
         self._confirmed = np.concatenate([self._confirmed, np.full(n, pr.confirm_hits <= 1)])
+        has = np.isfinite(hint).all(axis=1)
+        self._hint = np.concatenate([self._hint, np.where(has[:, None], hint, np.nan)])
+        self._hint_t = np.concatenate([self._hint_t, np.where(has, t, -np.inf)])
         self.stats["spawned"] += n
         if len(self) > pr.max_tracks:
             self.stats["track_overflow"] += len(self) - pr.max_tracks
@@ -281,7 +315,8 @@ class ObstacleTracker:
             self._keep(np.sort(order))
 
     def _keep(self, idx: np.ndarray) -> None:
-        for name in ("_id", "_pos", "_vel", "_cov", "_radius", "_hits", "_misses", "_last_seen", "_confirmed"):
+        for name in ("_id", "_pos", "_vel", "_cov", "_radius", "_hits", "_misses", "_last_seen", "_confirmed",
+                     "_hint", "_hint_t"):
             setattr(self, name, getattr(self, name)[idx])
 
     # ---------------------------------------------------------------- output
@@ -297,7 +332,14 @@ class ObstacleTracker:
             & (self._hits >= pr.velocity_min_hits)
         )
         scale = np.where(significant, np.minimum(1.0, pr.max_speed / np.where(speed > 0, speed, 1.0)), 0.0)
-        return self._vel * scale[:, None]
+        out = self._vel * scale[:, None]
+        now = -np.inf if self._t is None else self._t
+        use_hint = ~significant & np.isfinite(self._hint).all(axis=1) & (now - self._hint_t <= pr.hint_max_age)
+        if use_hint.any():
+            h = self._hint[use_hint]
+            hs = np.hypot(h[:, 0], h[:, 1])
+            out[use_hint] = h * np.minimum(1.0, pr.max_speed / np.where(hs > 0, hs, 1.0))[:, None]
+        return out
 
     def obstacles(self) -> ObstacleSet:
         """The confirmed tracks as circles at the last update's time: centre [m], radius + the

@@ -94,11 +94,13 @@ class CameraWorker:
             try:
                 detection = self.detector.detect(frame.image, pose)
             except Exception:  # a bug in detection must not end the camera
+                self.driver.health.judge(False, "floor detection failed")
                 self.counters["detect_errors"] += 1
                 if self.counters["detect_errors"] <= 5:
                     log.exception("camera detection failed on frame %d", frame.seq)
                 continue
             self.last_detect_ms = (time.perf_counter() - t0) * 1e3
+            self.driver.health.judge(not detection.reason, detection.reason)  # rejected frames degrade health
             self.counters["frames"] += 1
             with self._lock:
                 self._result = detection

@@ -405,9 +405,11 @@ class Daemon:
         self.pose_history.add(now, pose)
         wheel_speeds = np.array([_or_nan(w.velocity) if ok else math.nan for w, ok in zip((ms.left, ms.right), fresh)])
         v, w = (float(x) for x in wheels_to_twist(wheel_speeds, cfg.planning.robot.half_track))
+        self.ultrasonic.motion(now, v, w)  # the plausibility checks need the robot's motion
         ranges = self.ultrasonic.ranges(now)
         detection = self.camera_worker.take() if self.camera_worker is not None else None
         obstacles = self.pipeline.update_with_detection(now, pose, ranges, detection)
+        self.ultrasonic.cross_check(self.pipeline.doubts)
         self.last_obstacles = obstacles
 
         # ---- safety
@@ -415,7 +417,12 @@ class Daemon:
         us_ages = {name: port.health.age(now) for name, port in self.ultrasonic.ports.items()}
         cam_age = self.camera.health.age(now) if self.camera is not None else None
         encoder_age = max(ms.left.encoder_age, ms.right.encoder_age)
-        for change in self.stale.evaluate(us_ages, cam_age, encoder_age, limits):
+        degraded = self.ultrasonic.degraded(now)
+        cam_doubt = self.camera.health.degraded_reason(now) if self.camera is not None else None
+        if cam_doubt is not None:
+            degraded["camera"] = cam_doubt
+        self._degraded_events(degraded)
+        for change in self.stale.evaluate(us_ages, cam_age, encoder_age, limits, degraded=degraded):
             self._stale_event(change)
         driving = self.goal is not None and not self.goal_reached and not self.unreachable_reason
         want_armed = not self.motors.estopped and (driving or cfg.control.activate == "at_start")
@@ -575,6 +582,16 @@ class Daemon:
 
     def _report(self, kind: str, message: str, severity: str, data: dict[str, Any]) -> None:
         self._event(kind, message, severity, data)
+
+    def _degraded_events(self, degraded: dict[str, str]) -> None:
+        """sensor_degraded when a sensor's data becomes doubted, sensor_recovered when it is trusted again."""
+        before: dict[str, str] = getattr(self, "_degraded", {})
+        for name in degraded.keys() - before.keys():
+            self._event("sensor_degraded", f"{name} degraded: {degraded[name]}", "warning",
+                        {"component": name, "reason": degraded[name]})
+        for name in before.keys() - degraded.keys():
+            self._event("sensor_recovered", f"{name} trusted again", "info", {"component": name})
+        self._degraded = dict(degraded)
 
     def _stale_event(self, change: Any) -> None:
         if change.stale:

@@ -29,7 +29,7 @@ SCHEMA_VERSION = 1
 ROBOT_ID_PATTERN = r"^[A-Za-z0-9_\-]{1,64}$"
 _ROBOT_ID_RE = re.compile(ROBOT_ID_PATTERN)
 
-ComponentState = Literal["ok", "stale", "fault", "down"]
+ComponentState = Literal["ok", "degraded", "stale", "fault", "down"]
 Mode = Literal["idle", "navigating", "goal_reached", "braking", "unreachable", "stopped", "estop", "fault"]
 EventKind = Literal[
     "started",
@@ -44,6 +44,7 @@ EventKind = Literal[
     "fault_cleared",
     "sensor_stale",
     "sensor_recovered",
+    "sensor_degraded",
     "command_rejected",
     "shutdown",
 ]
@@ -125,9 +126,12 @@ class ComponentHealth(_Part):
     """One component's health, as ``hal.health.Health.snapshot()`` gives it."""
 
     name: str = Field(description="component name, e.g. motors, ultrasonic/front, camera, planner")
-    state: ComponentState = Field(description="ok | stale (no fresh data) | fault | down (never heard from)")
+    state: ComponentState = Field(
+        description="ok | degraded (data arrives but is doubted) | stale (no fresh data) | fault | down (never heard from)"
+    )
     age_s: float | None = Field(description="seconds since the component's last good data; null: never")
     fault: str | None = Field(description="fault reason; null when not faulted")
+    degraded: str | None = Field(None, description="why the data is doubted; null when it is not")
     counters: dict[str, int] = Field(description="event counters, e.g. updates, bad_checksum, dropped")
 
 

@@ -83,10 +83,14 @@ class StaleSensors:
         camera_age: float | None,
         encoder_age: float,
         limits: Limits,
+        degraded: Mapping[str, str] | None = None,
     ) -> list[StaleChange]:
         """Add this cycle's stale-data limits to `limits`; return the changes since the last call.
 
         Ages in seconds since the newest data (inf: never); camera_age None: camera not used.
+        degraded: component -> reason for sensors whose data is doubted (hal.health degraded):
+        the kind's stale policy applies to them as if they were stale (their events are the
+        caller's: sensor_degraded / sensor_recovered).
         """
         checks: list[tuple[str, float, StalePolicy]] = [
             (f"ultrasonic.{name}", age, self.config.ultrasonic) for name, age in ultrasonic_ages.items()
@@ -110,6 +114,11 @@ class StaleSensors:
                     changes.append(StaleChange(name, True, age, policy.action))
             elif name in self.stale:
                 changes.append(StaleChange(name, False, age, policy.action))
+        for name, reason in (degraded or {}).items():
+            policy = self.config.camera if name == "camera" else self.config.ultrasonic
+            if name not in now_stale and (name != "camera" or self.camera_enabled):
+                text = f"{name} degraded: {reason}"
+                limits.stop(text) if policy.action == "stop" else limits.slow(policy.speed_cap, text)
         self.stale = now_stale
         return changes
 

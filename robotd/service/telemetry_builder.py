@@ -30,7 +30,7 @@ from .messages import (
 )
 
 #: severity order of component states, worst last
-_STATE_RANK = {"ok": 0, "stale": 1, "down": 2, "fault": 3}
+_STATE_RANK = {"ok": 0, "degraded": 1, "stale": 2, "down": 3, "fault": 4}
 _MAX_REASON = 400
 
 
@@ -140,6 +140,7 @@ def _clean_component(c: Mapping[str, Any]) -> dict[str, Any]:
         "state": c.get("state", "fault") if c.get("state") in _STATE_RANK else "fault",
         "age_s": age if isinstance(age, (int, float)) and math.isfinite(age) else None,
         "fault": None if c.get("fault") is None else str(c["fault"])[:_MAX_REASON],
+        "degraded": None if c.get("degraded") is None else str(c["degraded"])[:_MAX_REASON],
         "counters": {str(k): int(v) for k, v in (c.get("counters") or {}).items() if isinstance(v, (int, float))},
     }
 

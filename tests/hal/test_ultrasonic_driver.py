@@ -103,7 +103,7 @@ def test_clean_stream_gives_metres(line: RawPty) -> None:
 
 def test_stream_joined_mid_frame(line: RawPty) -> None:
     async def body() -> None:
-        port = UltrasonicPort(sensor(line.path))
+        port = UltrasonicPort(sensor(line.path), plausibility=PlausibilityParams(enabled=False))  # the parser alone
         port.start()
         try:
             line.write(encode_frame(1953)[2:] + encode_frame(700) + encode_frame(800))
