@@ -80,6 +80,9 @@ log = logging.getLogger(__name__)
 _INPUT_MODES = {"passthrough": InputMode.PASSTHROUGH, "vel_ramp": InputMode.VEL_RAMP}
 _NOTIFIER_POLL_S = 0.05
 _MAX_FRAMES_PER_WAKEUP = 1000  # bounds one reader callback (~5 s of both axes' traffic)
+_OVERSPEED_FACTOR = 10.0  # an estimate beyond 10x the velocity limit is no wheel's (ODrive trips overspeed at ~1.2x)
+_MIN_VELOCITY_BOUND_TURNS = 50.0  # [turns/s] the bound never gets below this, whatever the limit
+_MAX_POSITION_TURNS = 1e9  # float32 has no turn-level resolution beyond ~1.7e7 turns anyway
 
 
 @dataclass
@@ -297,6 +300,10 @@ class OdriveCanMotors(MotorDriver):
             track.heartbeat_seq += 1
             self._evaluate_health(now)
         elif isinstance(message, EncoderEstimates):
+            if not self._plausible_estimate(message):
+                self.health.count("malformed")
+                self.health.count("malformed.implausible_encoder")
+                return
             self.health.count("encoder_frames")
             track.position_turns = message.position
             track.velocity_turns = message.velocity
@@ -308,6 +315,13 @@ class OdriveCanMotors(MotorDriver):
             track.bus_current = message.current
             track.bus_seq += 1
         self._notify()
+
+    def _plausible_estimate(self, message: EncoderEstimates) -> bool:
+        """An estimate a wheel can give: |velocity| within _OVERSPEED_FACTOR times the configured
+        velocity limit (in motor turns/s) and |position| below _MAX_POSITION_TURNS. A float32
+        frame can carry 3e38 turns/s; odometry must never integrate that."""
+        limit = _OVERSPEED_FACTOR * abs(self.config.transmission.rim_limit_to_motor(self.config.velocity_limit))
+        return abs(message.velocity) <= max(limit, _MIN_VELOCITY_BOUND_TURNS) and abs(message.position) <= _MAX_POSITION_TURNS
 
     # --- health -----------------------------------------------------------------------------
 

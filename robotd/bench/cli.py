@@ -10,7 +10,7 @@ import argparse
 import importlib
 import sys
 
-SUBCOMMANDS = ("optimizer", "timing", "nav", "perception_accuracy")
+SUBCOMMANDS = ("optimizer", "timing", "nav", "perception_accuracy", "fuzz")
 
 
 def build_parser() -> argparse.ArgumentParser:
