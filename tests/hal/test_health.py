@@ -53,6 +53,6 @@ def test_rate_window_forgets_old_batches_and_bounds_its_memory() -> None:
     w.add(0.0, 5, 10)
     assert w.ratio(0.5) == 0.5
     assert w.ratio(2.0) == 0.0
-    for k in range(100):
+    for _ in range(100):
         w.add(3.0, 1, 1)
     assert w.counts(3.0) == (10, 10)
