@@ -18,7 +18,7 @@ BACKENDS: dict[str, str] = {
 class CameraConfig(BaseModel):
     """Where the frames come from and how hard to try when they stop (seconds, pixels)."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     source: int | str = Field(
         0, description="device index (0 = /dev/video0; a string of digits counts as one), a path, or a URL"

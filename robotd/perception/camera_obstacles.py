@@ -65,10 +65,21 @@ class CameraDetection:
     reason: str = ""
 
 
+def _check_finite_model(model: CameraModel) -> None:
+    """Raise ValueError for a camera model with a non-finite number (a NaN mount makes every
+    floor point NaN: a camera that silently sees nothing)."""
+    params = getattr(model, "params", None)
+    values = params.model_dump() if params is not None and hasattr(params, "model_dump") else {}
+    bad = {k: v for k, v in values.items() if isinstance(v, float) and not math.isfinite(v)}
+    if bad:
+        raise ValueError(f"camera model: every value must be finite, got {bad}")
+
+
 class CameraObstacleDetector:
     """Turns camera frames into `CameraDetection`s; keeps counters of what it rejected."""
 
     def __init__(self, model: CameraModel, params: CameraPerceptionParams | None = None) -> None:
+        _check_finite_model(model)
         self.model = model
         self.params = params or CameraPerceptionParams()
         self.segmenter = FloorSegmenter(self.params.segmentation)

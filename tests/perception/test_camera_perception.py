@@ -131,3 +131,13 @@ def test_floor_speckles_are_rare(model, renderer):
         img = jpeg(renderer.render(SceneView([], [], np.array([x, 0.3 * x, 0.2 * x]))))
         rates.append(seg.segment(img, first)[first:].mean())
     assert max(rates) < 0.002
+
+
+def test_a_non_finite_camera_mount_is_refused() -> None:
+    import math
+
+    from robotd.perception.camera_model import CameraModel, CameraModelParams
+    from robotd.perception.camera_obstacles import CameraObstacleDetector
+
+    with pytest.raises(ValueError, match="finite"):
+        CameraObstacleDetector(CameraModel(CameraModelParams(x=math.nan)))
