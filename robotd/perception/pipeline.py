@@ -206,16 +206,12 @@ class PerceptionPipeline:
         )
         centres = np.concatenate([cam_centres, us_centres])
         radii = np.concatenate([cam_radii, us_radii])
-        rates = self._range_rates(t, ranges, pose_arr)
-        hints = np.full((radii.shape[0], 2), np.nan)
-        us_sensor = us_circle_sensor[keep]
-        if us_sensor.size:
-            yaw = self.array.sensor_poses(pose_arr)[us_sensor, 2]
-            rate = rates[us_sensor]
-            hints[cam_radii.shape[0]:] = np.column_stack([rate * np.cos(yaw), rate * np.sin(yaw)])
+        hints = self._hints(self._range_rates(t, ranges, pose_arr), ranges, pose_arr, centres, radii)
         observe_velocity = np.zeros(radii.shape[0], dtype=bool)
         if cam is not None:
-            observe_velocity[: cam_radii.shape[0]] = self._whole_clusters(cam, cam_centres)
+            whole, owner = self._whole_clusters(cam, cam_centres)
+            observe_velocity[: cam_radii.shape[0]] = whole
+            hints[: cam_radii.shape[0]] = _share_within(hints[: cam_radii.shape[0]], owner)
             self._cross_check(ranges, pose_arr, cam)
         visible = self._visibility(ranges, pose_arr, camera_visible if cam is not None else None)
         obstacles = self.tracker.update(t, centres, radii, visible, observe_velocity, hints)
@@ -280,16 +276,17 @@ class PerceptionPipeline:
         centres, radii = self.fit_circles(points, **kw)
         return np.asarray(centres, dtype=float).reshape(-1, 2), np.asarray(radii, dtype=float).reshape(-1)
 
-    def _whole_clusters(self, points: FloatArray, centres: FloatArray) -> BoolArray:
+    def _whole_clusters(self, points: FloatArray, centres: FloatArray) -> tuple[BoolArray, NDArray[np.intp]]:
         """(K,) True for circles that are a whole cluster of the points, False for the pieces of a
         cluster that fit_circles split (a wall, an L): where a piece's centre falls along the
-        structure depends on the split, not on any motion, so it gives no velocity."""
+        structure depends on the split, not on any motion, so it gives no velocity. Also (K,)
+        the cluster of each circle."""
         if centres.shape[0] == 0 or points.shape[0] == 0:
-            return np.zeros(centres.shape[0], dtype=bool)
+            return np.zeros(centres.shape[0], dtype=bool), np.zeros(centres.shape[0], dtype=np.intp)
         labels = cluster_labels(points, self.params.cluster_distance)
         d2 = ((points[None, :, :] - centres[:, None, :]) ** 2).sum(axis=-1)
-        owner = labels[np.argmin(d2, axis=1)]
-        return np.bincount(owner, minlength=int(labels.max()) + 1)[owner] == 1
+        owner = np.asarray(labels[np.argmin(d2, axis=1)], dtype=np.intp)
+        return np.bincount(owner, minlength=int(labels.max()) + 1)[owner] == 1, owner
 
     def _range_rates(self, t: float, ranges: FloatArray, pose: FloatArray) -> FloatArray:
         """(S,) each sensor's surface velocity along its beam axis [m/s] (negative: approaching),
@@ -325,6 +322,36 @@ class PerceptionPipeline:
                 out[i] = slope
                 self.stats["range_rate_hints"] += 1
         return out
+
+    def _hints(
+        self, rates: FloatArray, ranges: FloatArray, pose: FloatArray, centres: FloatArray, radii: FloatArray
+    ) -> FloatArray:
+        """(K, 2) velocity hints [m/s] for this cycle's circles: a sensor's approach rate along its
+        beam axis goes to every circle (its own arc's, or the camera's where the camera explained
+        the arc) that touches the echo: centre inside the cone widened by the circle, and the
+        echo's range within the circle's radius + camera_explains_tolerance of the centre's.
+        The fastest approach wins where several sensors claim one circle. nan rows: no hint."""
+        hints = np.full((radii.shape[0], 2), np.nan)
+        moving = np.flatnonzero(np.isfinite(rates))
+        if moving.size == 0 or radii.shape[0] == 0:
+            return hints
+        poses = self.array.sensor_poses(pose)[moving]
+        rel = centres[:, None, :] - poses[None, :, :2]  # (K, M, 2)
+        rho = np.hypot(rel[..., 0], rel[..., 1])
+        bearing = np.arctan2(rel[..., 1], rel[..., 0]) - poses[None, :, 2]
+        bearing = (bearing + np.pi) % (2.0 * np.pi) - np.pi
+        widen = np.arcsin(np.minimum(1.0, radii[:, None] / np.maximum(rho, 1e-9)))
+        tol = self.params.camera_explains_tolerance
+        touches = (np.abs(bearing) <= self.array.half_angles[moving] + widen) & (
+            np.abs(rho - ranges[moving]) <= radii[:, None] + tol
+        )
+        rate = np.where(touches, rates[moving][None, :], np.inf)  # approach rates are negative
+        best = np.argmin(rate, axis=1)
+        has = np.isfinite(rate[np.arange(rate.shape[0]), best])
+        yaw = poses[best[has], 2]
+        r = rate[np.flatnonzero(has), best[has]]
+        hints[has] = np.column_stack([r * np.cos(yaw), r * np.sin(yaw)])
+        return hints
 
     def _cross_check(self, ranges: FloatArray, pose: FloatArray, cam: FloatArray) -> None:
         """Per sensor: did it miss, this camera cycle, an obstacle the camera located in its cone?
@@ -408,3 +435,16 @@ class PerceptionPipeline:
             compute_ms=(time.perf_counter() - start) * 1e3,
             notes=notes,
         )
+
+
+def _share_within(hints: FloatArray, group: NDArray[np.intp]) -> FloatArray:
+    """(K, 2) hints where every member of a group (the pieces of one camera cluster: one object)
+    gets the group's fastest hint; rows of groups without a hint stay nan."""
+    out = hints.copy()
+    has = np.isfinite(hints).all(axis=1)
+    for g in np.unique(group[has]):
+        members = group == g
+        cand = np.flatnonzero(members & has)
+        best = cand[np.argmax(np.hypot(hints[cand, 0], hints[cand, 1]))]
+        out[members] = hints[best]
+    return out

@@ -64,7 +64,7 @@ class TrackerParams(BaseModel):
     radius_gain: float = Field(0.5, gt=0, le=1, description="weight of a new detection's radius")
     max_tracks: int = Field(256, ge=1, description="tracks kept at most (the least recently seen go first)")
     hint_max_age: float = Field(
-        0.5, gt=0, le=10, description="a velocity hint (e.g. an ultrasonic range rate) is reported this long [s]"
+        1.0, gt=0, le=10, description="a velocity hint (e.g. an ultrasonic range rate) is reported this long [s]"
     )
 
 

@@ -62,7 +62,7 @@ def test_tracker_reports_a_hint_only_while_it_is_recent() -> None:
     for k in range(3):
         out = tr.update(k * DT, [[0.0, 2.0]], [0.2], None, [False], hint)
     assert out.velocity[0] == pytest.approx([0.0, -0.4])
-    for k in range(3, 10):  # detections without hints: the hint expires after hint_max_age
+    for k in range(3, 16):  # detections without hints: the hint expires after hint_max_age
         out = tr.update(k * DT, [[0.0, 2.0]], [0.2], None, [False])
     assert np.all(out.velocity == 0.0)
 
@@ -73,3 +73,12 @@ def test_tracker_ignores_malformed_hints() -> None:
         out = tr.update(k * DT, [[0.0, 2.0]], [0.2], None, [False], [[1.0, 2.0, 3.0]])
     assert tr.stats["bad_velocity_hints"] == 3
     assert np.all(out.velocity == 0.0)
+
+
+def test_the_pieces_of_one_camera_cluster_share_a_hint() -> None:
+    from robotd.perception.pipeline import _share_within
+
+    hints = np.array([[np.nan, np.nan], [0.0, -0.3], [np.nan, np.nan], [np.nan, np.nan]])
+    out = _share_within(hints, np.array([0, 0, 0, 1]))
+    assert out[:3] == pytest.approx(np.tile([0.0, -0.3], (3, 1)))
+    assert np.isnan(out[3]).all()
