@@ -64,6 +64,7 @@ class Record:
     seconds: float = 0.0
     hang_limit_s: float = 0.0
     seed: int = 0
+    implausible_kinds: dict[str, int] = field(default_factory=dict)
     examples: list[str] = field(default_factory=list)
 
 
@@ -76,7 +77,7 @@ class Outcome:
     IMPLAUSIBLE = "implausible"
 
 
-Target = Callable[[Any], "str | tuple[str, str]"]
+Target = Callable[[Any], "str | tuple[str, str] | tuple[str, str, str]"]
 Inputs = Callable[[random.Random, int], Iterator[Any]]
 
 
@@ -335,8 +336,11 @@ def _a02yyuw_port_target() -> Target:
             t += 0.1
         if any(r.range_m is not None and not math.isfinite(r.range_m) for r in accepted):
             return Outcome.NONFINITE
-        if mutated and any(r.range_m is not None and abs(r.raw_mm - truth) > 1000 * _TOLERANCE_M + 10 for r in accepted):
-            return Outcome.IMPLAUSIBLE
+        wrong = [r.raw_mm for r in accepted if r.range_m is not None and abs(r.raw_mm - truth) > 1000 * _TOLERANCE_M + 10]
+        if mutated and wrong:
+            side = "farther" if max(wrong) > truth else "closer"
+            note = "unsafe side" if side == "farther" else "safe side: a step towards is passed at once"
+            return Outcome.IMPLAUSIBLE, f"sent {truth} mm, accepted {wrong} mm: {side} ({note})", side
         return Outcome.ACCEPTED
 
     return run
@@ -500,7 +504,10 @@ def fuzz_target(name: str, count: int, seed: int = 0, hang_limit: float = 1.0, m
             if len(rec.examples) < max_examples:
                 rec.examples.append(f"crash {type(exc).__name__}: {exc!s:.200} on {item!r:.300}")
             continue
-        outcome, detail = result if isinstance(result, tuple) else (result, f"{item!r:.300}")
+        if isinstance(result, tuple):
+            outcome, detail, kind = (*result, "")[:3]
+        else:
+            outcome, detail, kind = result, f"{item!r:.300}", ""
         if outcome == Outcome.REJECTED:
             rec.rejected += 1
         elif outcome == Outcome.ACCEPTED:
@@ -511,6 +518,8 @@ def fuzz_target(name: str, count: int, seed: int = 0, hang_limit: float = 1.0, m
                 rec.examples.append(f"accepted non-finite: {detail}")
         else:
             rec.accepted_implausible += 1
+            if kind:
+                rec.implausible_kinds[kind] = rec.implausible_kinds.get(kind, 0) + 1
             if len(rec.examples) < max_examples:
                 rec.examples.append(f"accepted implausible: {detail}")
     rec.seconds = round(time.perf_counter() - start, 3)
@@ -529,7 +538,8 @@ def _main(args: argparse.Namespace) -> int:
         print(
             f"{rec.parser:18s} inputs {rec.inputs:7d}  crashes {rec.crashes}  hangs {rec.hangs}  "
             f"accepted_nonfinite {rec.accepted_nonfinite}  accepted_implausible {rec.accepted_implausible}  "
-            f"(accepted {rec.accepted}, rejected {rec.rejected}; {rec.seconds:.1f} s)",
+            f"(accepted {rec.accepted}, rejected {rec.rejected}; {rec.seconds:.1f} s)"
+            + (f" implausible by kind {rec.implausible_kinds}" if rec.implausible_kinds else ""),
             flush=True,
         )
         for ex in rec.examples:
