@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 
-class HealthState(str, enum.Enum):
+class HealthState(enum.StrEnum):
     """A component's health; the values are what the telemetry carries."""
 
     OK = "ok"

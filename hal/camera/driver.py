@@ -14,6 +14,8 @@ frames_dropped (replaced by a newer frame before anyone took them), bad_frames.
 
 from __future__ import annotations
 
+import asyncio
+
 import threading
 import time
 from dataclasses import dataclass
@@ -23,6 +25,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from hal.component import Component, ComponentState, Lifecycle
 from hal.health import Health
 
 from .config import BACKENDS, CameraConfig
@@ -39,13 +42,24 @@ class Frame:
     t_ns: int
 
 
-class CameraDriver:
-    """Background reader of one OpenCV capture source; start()/stop() are idempotent."""
+class CameraDriver(Component):
+    """Background reader of one OpenCV capture source.
+
+    The HAL component contract (hal.component): `configure()` starts the reader thread (which
+    opens the source and keeps reopening it); `activate()` / `deactivate()` change nothing (frames
+    flow whenever the reader runs); `cleanup()` stops the reader and releases the source
+    (configure() may follow); `shutdown()` (idempotent) does so for good; `async with`. `start()`
+    is the synchronous configure + activate; `stop(timeout)` the synchronous shutdown for callers
+    on a thread (True when the reader ended within the timeout).
+    """
+
+    component_name = "camera"
 
     def __init__(self, config: CameraConfig | None = None, name: str = "camera",
                  capture_factory: Callable[[CameraConfig], Any] | None = None) -> None:
         self.config = config or CameraConfig()
         self.health = Health(name=name, stale_after=self.config.stale_after)
+        self.component_name = name
         self._open_capture = capture_factory or _open_opencv_capture
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -59,7 +73,12 @@ class CameraDriver:
 
     # --- lifecycle ---------------------------------------------------------------------------
     def start(self) -> None:
-        """Start the reader thread (no-op if it runs)."""
+        """Start the reader thread (no-op if it runs): configure + activate."""
+        self._require_state(Lifecycle.UNCONFIGURED, Lifecycle.INACTIVE, Lifecycle.ACTIVE, action="start()")
+        self._lifecycle = Lifecycle.ACTIVE
+        self._start_reader()
+
+    def _start_reader(self) -> None:
         with self._lock:
             if self._thread is not None and self._thread.is_alive():
                 return
@@ -68,7 +87,25 @@ class CameraDriver:
             self._thread.start()
 
     def stop(self, timeout: float | None = None) -> bool:
-        """Stop the reader and release the source; True when the thread ended within the timeout."""
+        """The synchronous shutdown: stop the reader and release the source for good; True when
+        the thread ended within the timeout (default config.stop_timeout)."""
+        self._lifecycle = Lifecycle.FINALIZED
+        return self._stop_reader(timeout)
+
+    async def _on_configure(self) -> None:
+        self._start_reader()
+
+    async def _on_cleanup(self) -> None:
+        await asyncio.to_thread(self._stop_reader, None)
+
+    async def _on_shutdown(self, was: Lifecycle) -> None:
+        await asyncio.to_thread(self._stop_reader, None)
+
+    def state(self) -> ComponentState:
+        """Snapshot: lifecycle and `snapshot()` (health plus source, open, backoff)."""
+        return ComponentState(self.component_name, Lifecycle(self._lifecycle), self.snapshot())
+
+    def _stop_reader(self, timeout: float | None) -> bool:
         with self._lock:
             thread = self._thread
             self._thread = None

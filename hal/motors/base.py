@@ -21,6 +21,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Final, Literal
 
+from hal.component import Component, LifecycleError
 from hal.health import Health
 
 from .config import MotorsConfig
@@ -46,7 +47,7 @@ class MotorTimeoutError(MotorError):
     """A device did not answer in time (no heartbeat, state not confirmed)."""
 
 
-class MotorStateError(MotorError):
+class MotorStateError(MotorError, LifecycleError):
     """The call is not allowed in the driver's current lifecycle state."""
 
 
@@ -86,9 +87,17 @@ class MotorsState:
         return self.left if name == "left" else self.right
 
 
-class MotorDriver(abc.ABC):
+class MotorDriver(Component, abc.ABC):
     """Two wheel motors behind one interface. Public methods enforce the lifecycle; backends
-    implement the hooks. Coroutines run on the asyncio loop that owns the driver."""
+    implement the hooks. Coroutines run on the asyncio loop that owns the driver.
+
+    The HAL component contract (hal.component): configure / activate / deactivate / cleanup /
+    shutdown, `state()` (a `MotorsState` with health), `async with`, a ResourceWarning when a
+    configured driver is garbage-collected without shutdown(). `cleanup()` closes the bus and
+    leaves the driver unconfigured, so that `configure()` can follow on the same object.
+    """
+
+    component_name = "motors"
 
     def __init__(self, config: MotorsConfig) -> None:
         self.config = config
@@ -160,6 +169,13 @@ class MotorDriver(abc.ABC):
             self._lifecycle = "inactive"
         self._command = (0.0, 0.0)
         self._send_estop()
+
+    async def cleanup(self) -> None:
+        """Inactive -> unconfigured: stop reading and close what the driver opened; configure()
+        may follow on the same driver (a re-configure in place)."""
+        self._require("inactive", action="cleanup()")
+        await self._shutdown(was_active=False)
+        self._lifecycle = "unconfigured"
 
     async def shutdown(self) -> None:
         """Idempotent: disarm if active (best effort), stop reading, close what the driver opened."""

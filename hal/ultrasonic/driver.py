@@ -16,6 +16,7 @@ from __future__ import annotations
 import asyncio
 import math
 import time
+import warnings
 from collections import Counter
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -23,6 +24,7 @@ from typing import Any, Literal
 
 import serial
 
+from hal.component import Component, ComponentState, Lifecycle
 from hal.health import Health
 
 from .config import UltrasonicConfig, UltrasonicSensorConfig
@@ -280,16 +282,23 @@ class UltrasonicPort:
         self.parser.reset()
 
 
-class UltrasonicDriver:
+class UltrasonicDriver(Component):
     """All configured sensors; the daemon reads `readings()` / `ranges()` each cycle.
 
-    Use `start()` inside a running loop (or `async with UltrasonicDriver(cfg) as drv:`), and
-    `close()` (idempotent) at shutdown.
+    The HAL component contract (hal.component): `configure()` opens every port and starts
+    reading on the running loop; `activate()` / `deactivate()` change nothing (a sensor streams
+    whenever its port is open); `cleanup()` closes the ports (configure() may follow);
+    `shutdown()` (idempotent) closes them for good; `async with UltrasonicDriver(cfg) as drv:`.
+    `start(loop)` is the synchronous configure + activate for callers without a coroutine;
+    `close()` is a deprecated alias of shutdown().
     """
+
+    component_name = "ultrasonic"
 
     def __init__(self, config: UltrasonicConfig, *, clock: Callable[[], float] = time.monotonic) -> None:
         self.config = config
         self._clock = clock
+        self._loop: asyncio.AbstractEventLoop | None = None
         self.ports: dict[str, UltrasonicPort] = {
             s.name: UltrasonicPort(
                 s,
@@ -303,20 +312,40 @@ class UltrasonicDriver:
         }
 
     def start(self, loop: asyncio.AbstractEventLoop | None = None) -> None:
-        loop = loop or asyncio.get_running_loop()
-        for port in self.ports.values():
-            port.start(loop)
+        """Open every port and read on the loop (the running loop if None): configure + activate."""
+        self._require_state(Lifecycle.UNCONFIGURED, Lifecycle.INACTIVE, Lifecycle.ACTIVE, action="start()")
+        self._open_ports(loop)
+        self._lifecycle = Lifecycle.ACTIVE
 
-    def close(self) -> None:
+    def _open_ports(self, loop: asyncio.AbstractEventLoop | None) -> None:
+        self._loop = loop or asyncio.get_running_loop()
+        for port in self.ports.values():
+            port.start(self._loop)
+
+    def _close_ports(self) -> None:
         for port in self.ports.values():
             port.close()
 
-    async def __aenter__(self) -> "UltrasonicDriver":
-        self.start()
-        return self
+    async def _on_configure(self) -> None:
+        self._open_ports(None)
 
-    async def __aexit__(self, *exc: object) -> None:
-        self.close()
+    async def _on_cleanup(self) -> None:
+        self._close_ports()
+
+    async def _on_shutdown(self, was: Lifecycle) -> None:
+        self._close_ports()
+
+    def close(self) -> None:
+        """Deprecated: use `await shutdown()`. Closes every port for good (idempotent)."""
+        warnings.warn("UltrasonicDriver.close() is deprecated; use await shutdown()", DeprecationWarning, stacklevel=2)
+        self._lifecycle = Lifecycle.FINALIZED
+        self._close_ports()
+
+    def state(self) -> ComponentState:
+        """Snapshot: lifecycle and the sensors' health (health: name -> Health.snapshot())."""
+        t = self._clock()
+        return ComponentState(self.component_name, Lifecycle(self._lifecycle),
+                              {p.health.name: p.health.snapshot(t) for p in self.ports.values()})
 
     def readings(self) -> dict[str, UltrasonicReading | None]:
         """The latest reading of every sensor (None if none yet), whatever its age."""

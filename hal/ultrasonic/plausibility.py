@@ -64,7 +64,7 @@ class PlausibilityParams(BaseModel):
     min_samples: int = Field(8, ge=1, le=10000, description="a rate needs this many samples in the window")
 
 
-class Verdict(str, enum.Enum):
+class Verdict(enum.StrEnum):
     """What happens to one reading."""
 
     ACCEPT = "accept"  # use it
@@ -72,7 +72,7 @@ class Verdict(str, enum.Enum):
     REJECT = "reject"  # implausible: do not use it
 
 
-class Doubt(str, enum.Enum):
+class Doubt(enum.StrEnum):
     """Why a sensor is degraded (the `Health` check names)."""
 
     FROZEN = "frozen"

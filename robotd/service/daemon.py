@@ -636,7 +636,7 @@ class Daemon:
             ms = self.motors.state()
             log.info("motors stopped: left %s, right %s (last heartbeats)", ms.left.axis_state, ms.right.axis_state)
         if self.ultrasonic is not None:
-            self.ultrasonic.close()
+            await self.ultrasonic.shutdown()
         self.controller.runner.close()
         if self.rig is not None:
             with contextlib.suppress(Exception):

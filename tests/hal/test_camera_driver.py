@@ -140,3 +140,25 @@ def test_config_validation():
         CameraConfig(source="  ")
     with pytest.raises(ValidationError):
         CameraConfig(backend="directshow")
+
+
+def test_component_contract(twin):
+    import asyncio
+
+    from hal.component import Lifecycle
+
+    async def body() -> None:
+        d = CameraDriver(fast_config(twin.url))
+        async with d:
+            assert d.lifecycle == Lifecycle.ACTIVE and d.running
+            assert await asyncio.to_thread(wait_until, lambda: d.latest() is not None)
+            await d.deactivate()
+            await d.cleanup()  # the reader stops; configure() may follow in place
+            assert not d.running and d.lifecycle == Lifecycle.UNCONFIGURED
+            await d.configure()
+            assert d.running
+            state = d.state()
+            assert state.name == "camera" and state.lifecycle == Lifecycle.INACTIVE and "counters" in state.health
+        assert d.lifecycle == Lifecycle.FINALIZED and not d.running
+
+    asyncio.run(body())

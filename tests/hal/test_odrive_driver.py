@@ -376,3 +376,45 @@ def test_encoder_silence_makes_health_stale_not_faulted(rig: Rig) -> None:
             await driver.shutdown()
 
     scenario(body)
+
+
+def test_cleanup_then_configure_in_place(rig: Rig) -> None:
+    async def body() -> None:
+        driver = rig.driver()
+        await driver.configure()
+        await driver.activate()
+        await driver.deactivate()
+        await driver.cleanup()
+        assert driver.lifecycle == "unconfigured"
+        await driver.configure()  # the same object, configured again (no rebuild, no generation)
+        await driver.activate()
+        assert driver.state().lifecycle == "active"
+        await driver.shutdown()
+        await driver.shutdown()
+        assert driver.lifecycle == "finalized"
+
+    scenario(body)
+
+
+def test_async_with_and_a_warning_when_left_open(rig: Rig) -> None:
+    import gc
+    import warnings
+
+    async def body() -> None:
+        async with rig.driver() as driver:
+            assert driver.lifecycle == "active"
+        assert driver.lifecycle == "finalized"
+        leaked = rig.driver()
+        await leaked.configure()
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            leaked.__del__()  # what the collector runs (python-can's notifier may hold the driver longer)
+        assert any(issubclass(w.category, ResourceWarning) for w in caught)
+        await leaked.shutdown()
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            leaked.__del__()
+            gc.collect()
+        assert not any(issubclass(w.category, ResourceWarning) for w in caught)
+
+    scenario(body)

@@ -167,7 +167,7 @@ def test_silence_on_a_real_port_keeps_the_port_open_and_goes_stale(line: RawPty)
             assert drv.health_snapshot()[0]["state"] == "stale"
             assert drv.ports["front"].is_open
         finally:
-            drv.close()
+            await drv.shutdown()
 
     run(body())
 
@@ -346,3 +346,40 @@ def test_default_layout_is_four_sensors_front_and_sides() -> None:
     assert [s.port for s in ported.sensors] == [None, None, "/dev/ttyUSB2", None]
     with pytest.raises(ValueError, match="nosuch"):
         cfg.with_ports({"nosuch": "/dev/null"})
+
+
+def test_component_contract(line: RawPty) -> None:
+    import gc
+    import warnings
+
+    from hal.component import Lifecycle, LifecycleError
+
+    async def body() -> None:
+        drv = UltrasonicDriver(UltrasonicConfig(sensors=[sensor(line.path)]))
+        assert drv.state().lifecycle == Lifecycle.UNCONFIGURED
+        await drv.configure()
+        assert drv.ports["front"].is_open and drv.lifecycle == Lifecycle.INACTIVE
+        await drv.activate()
+        await drv.deactivate()
+        await drv.cleanup()  # closed, and configurable again in place
+        assert not drv.ports["front"].is_open and drv.lifecycle == Lifecycle.UNCONFIGURED
+        await drv.configure()
+        assert drv.ports["front"].is_open
+        with pytest.raises(LifecycleError, match="configure"):
+            await drv.configure()
+        await drv.shutdown()
+        await drv.shutdown()  # idempotent
+        assert drv.lifecycle == Lifecycle.FINALIZED and not drv.ports["front"].is_open
+        assert "ultrasonic.front" in drv.state().health
+
+        other = UltrasonicSensorConfig(name="other", port=line.path, mount=MountPose(x=0.375, y=0.0))
+        leaked = UltrasonicDriver(UltrasonicConfig(sensors=[other]))
+        await leaked.configure()
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            leaked._close_ports()  # the port itself is closed; only the driver was never shut down
+            del leaked
+            gc.collect()
+        assert any(issubclass(w.category, ResourceWarning) for w in caught)
+
+    run(body())

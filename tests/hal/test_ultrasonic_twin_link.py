@@ -71,7 +71,7 @@ def test_driver_reads_the_twin_within_a_centimetre(tmp_path: Path) -> None:
             assert all(h["counters"].get("bad_checksum", 0) == 0 for h in drv.health_snapshot())
         finally:
             await twin.stop()
-            drv.close()
+            await drv.shutdown()
             twin.close()
 
     run(body())
@@ -129,7 +129,7 @@ def test_faults_switched_on_at_run_time(tmp_path: Path) -> None:
             assert ports["front_left"].latest.range_m == pytest.approx(1.625, abs=0.0105)
         finally:
             await twin.stop()
-            drv.close()
+            await drv.shutdown()
             twin.close()
 
     run(body())
