@@ -21,12 +21,11 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Final, Literal
 
-from hal.component import Component, LifecycleError
+from hal.component import Component, Lifecycle, LifecycleError
 from hal.health import Health
 
 from .config import MotorsConfig
 
-Lifecycle = Literal["unconfigured", "inactive", "active", "finalized"]
 Wheel = Literal["left", "right"]
 WHEELS: Final[tuple[Wheel, Wheel]] = ("left", "right")
 
@@ -102,16 +101,17 @@ class MotorDriver(Component, abc.ABC):
     def __init__(self, config: MotorsConfig) -> None:
         self.config = config
         self.health = Health(name="motors", stale_after=config.encoder_staleness)
-        self._lifecycle: Lifecycle = "unconfigured"
+        self._lifecycle: Lifecycle = Lifecycle.UNCONFIGURED
         self._command: tuple[float, float] = (0.0, 0.0)
 
     @property
     def lifecycle(self) -> Lifecycle:
         return self._lifecycle
 
-    def _require(self, *allowed: Lifecycle, action: str) -> None:
+    def _require(self, *allowed: Lifecycle | str, action: str) -> None:
         if self._lifecycle not in allowed:
-            raise MotorStateError(f"{action} needs lifecycle {' or '.join(allowed)}, driver is {self._lifecycle}")
+            names = " or ".join(str(a) for a in allowed)
+            raise MotorStateError(f"{action} needs lifecycle {names}, driver is {self._lifecycle}")
 
     async def configure(self) -> None:
         """Open the bus, see both devices, set control mode and limits: communicating, no motion.
@@ -120,24 +120,24 @@ class MotorDriver(Component, abc.ABC):
         """
         self._require("unconfigured", action="configure()")
         await self._configure()
-        self._lifecycle = "inactive"
+        self._lifecycle = Lifecycle.INACTIVE
 
     async def activate(self) -> None:
         """Clear errors and arm both axes (closed-loop control), confirmed by the devices."""
         self._require("inactive", action="activate()")
         await self._arm()
         self._command = (0.0, 0.0)
-        self._lifecycle = "active"
+        self._lifecycle = Lifecycle.ACTIVE
 
     async def clear_and_activate(self) -> None:
         """The explicit re-arm after a watchdog expiry, an e-stop or a motor error: clear errors,
         closed-loop control, confirmed. Allowed while inactive and while active (axes disarmed
         by the device)."""
         self._require("inactive", "active", action="clear_and_activate()")
-        self._lifecycle = "inactive"
+        self._lifecycle = Lifecycle.INACTIVE
         await self._arm()
         self._command = (0.0, 0.0)
-        self._lifecycle = "active"
+        self._lifecycle = Lifecycle.ACTIVE
 
     def command(self, left: float, right: float) -> None:
         """Wheel rim speeds [m/s], positive forward. Non-finite input commands zero on both wheels
@@ -157,7 +157,7 @@ class MotorDriver(Component, abc.ABC):
         """Zero velocity, axes to IDLE, confirmed. The driver is inactive afterwards even if the
         confirmation times out (MotorTimeoutError)."""
         self._require("active", action="deactivate()")
-        self._lifecycle = "inactive"
+        self._lifecycle = Lifecycle.INACTIVE
         self._command = (0.0, 0.0)
         await self._disarm()
 
@@ -166,7 +166,7 @@ class MotorDriver(Component, abc.ABC):
         allowed whenever the bus is open; an active driver becomes inactive."""
         self._require("inactive", "active", action="estop()")
         if self._lifecycle == "active":
-            self._lifecycle = "inactive"
+            self._lifecycle = Lifecycle.INACTIVE
         self._command = (0.0, 0.0)
         self._send_estop()
 
@@ -175,14 +175,14 @@ class MotorDriver(Component, abc.ABC):
         may follow on the same driver (a re-configure in place)."""
         self._require("inactive", action="cleanup()")
         await self._shutdown(was_active=False)
-        self._lifecycle = "unconfigured"
+        self._lifecycle = Lifecycle.UNCONFIGURED
 
     async def shutdown(self) -> None:
         """Idempotent: disarm if active (best effort), stop reading, close what the driver opened."""
         if self._lifecycle == "finalized":
             return
         was = self._lifecycle
-        self._lifecycle = "finalized"
+        self._lifecycle = Lifecycle.FINALIZED
         await self._shutdown(was_active=was == "active")
 
     @abc.abstractmethod

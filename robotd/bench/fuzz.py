@@ -77,7 +77,7 @@ class Outcome:
     IMPLAUSIBLE = "implausible"
 
 
-Target = Callable[[Any], "str | tuple[str, str] | tuple[str, str, str]"]
+Target = Callable[[Any], "str | tuple[str, ...]"]
 Inputs = Callable[[random.Random, int], Iterator[Any]]
 
 
@@ -301,7 +301,7 @@ def _a02yyuw_streams(rng: random.Random, n: int) -> Iterator[Any]:
 def _a02yyuw_parser_target() -> Target:
     from hal.ultrasonic.frame import FrameParser
 
-    def run(item: Any) -> str:
+    def run(item: Any) -> str | tuple[str, ...]:
         truth, chunks, mutated = item
         parser = FrameParser()
         out = [mm for c in chunks for mm in parser.feed(c)]
@@ -320,7 +320,7 @@ def _a02yyuw_port_target() -> Target:
 
     cfg = UltrasonicSensorConfig(name="fuzz", mount=MountPose(x=0.375, y=0.0, yaw=0.0), max_range=4.5)
 
-    def run(item: Any) -> str:
+    def run(item: Any) -> str | tuple[str, ...]:
         truth, chunks, mutated = item
         port = UltrasonicPort(cfg)
         t = 0.0
@@ -381,7 +381,7 @@ def _command_target() -> Target:
 
     policy = GoalPolicy(workspace=Workspace(x_min=0.0, x_max=30.0, y_min=0.0, y_max=30.0, margin=0.5))
 
-    def run(item: Any) -> str:
+    def run(item: Any) -> str | tuple[str, ...]:
         name, raw = item
         out = validate_command(name, raw, policy)
         if isinstance(out, Decision):
@@ -432,7 +432,7 @@ def _config_inputs(rng: random.Random, n: int) -> Iterator[Any]:
 def _config_target() -> Target:
     from robotd.service.config import ConfigError, parse_config
 
-    def run(item: Any) -> str:
+    def run(item: Any) -> str | tuple[str, ...]:
         kind, value = item
         try:
             data = tomllib.loads(value) if kind == "text" else value
@@ -505,7 +505,7 @@ def fuzz_target(name: str, count: int, seed: int = 0, hang_limit: float = 1.0, m
                 rec.examples.append(f"crash {type(exc).__name__}: {exc!s:.200} on {item!r:.300}")
             continue
         if isinstance(result, tuple):
-            outcome, detail, kind = (*result, "")[:3]
+            outcome, detail, kind = (*result, "", "")[:3]
         else:
             outcome, detail, kind = result, f"{item!r:.300}", ""
         if outcome == Outcome.REJECTED:

@@ -305,7 +305,7 @@ class ObstacleTracker:
         self._misses = np.concatenate([self._misses, np.zeros(n, dtype=np.int64)])
         self._last_seen = np.concatenate([self._last_seen, np.full(n, t)])
         self._confirmed = np.concatenate([self._confirmed, np.full(n, pr.confirm_hits <= 1)])
-        has = np.isfinite(hint).all(axis=1)
+        has: BoolArray = np.asarray(np.isfinite(hint).all(axis=1), dtype=bool)
         self._hint = np.concatenate([self._hint, np.where(has[:, None], hint, np.nan)])
         self._hint_t = np.concatenate([self._hint_t, np.where(has, t, -np.inf)])
         self.stats["spawned"] += n

@@ -147,7 +147,7 @@ def beam_free(
 ) -> BoolArray:
     """(N,) True for world-frame points [m] that some sensor's beam shows to be empty (see
     `beam_free_by_sensor`)."""
-    return beam_free_by_sensor(array, ranges, pose, points, margin).any(axis=1)
+    return np.asarray(beam_free_by_sensor(array, ranges, pose, points, margin).any(axis=1), dtype=bool)
 
 
 def camera_disagreement(
