@@ -488,6 +488,7 @@ def fuzz_target(name: str, count: int, seed: int = 0, hang_limit: float = 1.0, m
     target = make_target()
     rng = random.Random(f"{name}:{seed}")
     rec = Record(parser=name, hang_limit_s=hang_limit, seed=seed)
+    shown = {"crash": 0, "hang": 0, "nonfinite": 0, "implausible": 0}  # examples kept per kind
     start = time.perf_counter()
     for item in make_inputs(rng, count):
         rec.inputs += 1
@@ -496,13 +497,15 @@ def fuzz_target(name: str, count: int, seed: int = 0, hang_limit: float = 1.0, m
                 result = target(item)
         except Hang:
             rec.hangs += 1
-            if len(rec.examples) < max_examples:
-                rec.examples.append(f"hang: {item!r:.300}")
+            if shown["hang"] < max_examples:
+                shown["hang"] += 1
+                rec.examples.append(f"hang (input {rec.inputs - 1}): {item!r:.600}")
             continue
         except Exception as exc:  # anything not documented is a crash
             rec.crashes += 1
-            if len(rec.examples) < max_examples:
-                rec.examples.append(f"crash {type(exc).__name__}: {exc!s:.200} on {item!r:.300}")
+            if shown["crash"] < max_examples:
+                shown["crash"] += 1
+                rec.examples.append(f"crash {type(exc).__name__} (input {rec.inputs - 1}): {exc!s:.300} on {item!r:.600}")
             continue
         if isinstance(result, tuple):
             outcome, detail, kind = (*result, "", "")[:3]
@@ -514,13 +517,15 @@ def fuzz_target(name: str, count: int, seed: int = 0, hang_limit: float = 1.0, m
             rec.accepted += 1
         elif outcome == Outcome.NONFINITE:
             rec.accepted_nonfinite += 1
-            if len(rec.examples) < max_examples:
+            if shown["nonfinite"] < max_examples:
+                shown["nonfinite"] += 1
                 rec.examples.append(f"accepted non-finite: {detail}")
         else:
             rec.accepted_implausible += 1
             if kind:
                 rec.implausible_kinds[kind] = rec.implausible_kinds.get(kind, 0) + 1
-            if len(rec.examples) < max_examples:
+            if shown["implausible"] < max_examples:
+                shown["implausible"] += 1
                 rec.examples.append(f"accepted implausible: {detail}")
     rec.seconds = round(time.perf_counter() - start, 3)
     return rec
