@@ -11,7 +11,8 @@ Targets (each with its documented error types; any other exception is a crash):
 
 Per input the target reports what it accepted; the record counts
   crashes              exceptions other than the documented ones (the first few are listed),
-  hangs                inputs that ran longer than --hang-limit seconds (interrupted by SIGALRM),
+  hangs                inputs that used more than --hang-limit seconds of CPU time (interrupted
+                       by SIGPROF; CPU time, so a loaded machine shows no false hangs),
   accepted_nonfinite   accepted results that carry inf / NaN,
   accepted_implausible accepted results that are finite but impossible (per target, see the
                        checks below: e.g. a range reading that is not the distance the sensor sent).
@@ -46,7 +47,7 @@ _INTERESTING_BYTES = (0x00, 0x01, 0x7F, 0x80, 0xFE, 0xFF)
 
 
 class Hang(Exception):
-    """Raised by the SIGALRM handler when one input runs past the hang limit."""
+    """Raised by the SIGPROF handler when one input uses more CPU time than the hang limit."""
 
 
 @dataclass
@@ -465,7 +466,9 @@ TARGETS: dict[str, tuple[Callable[[], Target], Inputs]] = {
 # ---------------------------------------------------------------------------- runner
 @contextlib.contextmanager
 def _time_limit(seconds: float) -> Iterator[None]:
-    """Raise Hang if the body runs longer than seconds (SIGALRM; main thread only)."""
+    """Raise Hang if the body uses more than seconds of CPU time (ITIMER_PROF / SIGPROF: CPU time,
+    not wall-clock time, so that a loaded machine that deschedules the process shows no false
+    hangs; a parser that loops burns CPU; main thread only)."""
     if seconds <= 0 or not hasattr(signal, "setitimer"):
         yield
         return
@@ -473,13 +476,13 @@ def _time_limit(seconds: float) -> Iterator[None]:
     def on_alarm(signum: int, frame: FrameType | None) -> None:
         raise Hang()
 
-    old = signal.signal(signal.SIGALRM, on_alarm)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
+    old = signal.signal(signal.SIGPROF, on_alarm)
+    signal.setitimer(signal.ITIMER_PROF, seconds)
     try:
         yield
     finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, old)
+        signal.setitimer(signal.ITIMER_PROF, 0)
+        signal.signal(signal.SIGPROF, old)
 
 
 def fuzz_target(name: str, count: int, seed: int = 0, hang_limit: float = 1.0, max_examples: int = 5) -> Record:
@@ -560,7 +563,7 @@ def register(sub: Any) -> None:
     p = sub.add_parser("fuzz", help="fuzz the CAN decoder and driver, the A02YYUW parser, commands and config")
     p.add_argument("--count", type=int, default=10_000, help="inputs per parser (default 10000)")
     p.add_argument("--seed", type=int, default=0, help="seed of the input generators (default 0)")
-    p.add_argument("--hang-limit", type=float, default=1.0, help="an input running longer than this is a hang [s]")
+    p.add_argument("--hang-limit", type=float, default=1.0, help="an input using more CPU time than this is a hang [s]")
     p.add_argument("--parser", action="append", choices=list(TARGETS), help="repeatable; default all")
     p.add_argument("--json", help="write the records to this file")
     p.set_defaults(func=_main)
