@@ -31,7 +31,7 @@ FloatArray = NDArray[np.float64]
 class CameraPerceptionParams(BaseModel):
     """How camera frames become floor points."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     max_range: float = Field(5.0, gt=0, description="points farther than this from the camera are dropped [m]")
     min_run: int = Field(4, ge=1, le=32, description="non-floor pixels stacked above a contact for it to count [px]")

@@ -23,7 +23,7 @@ from pydantic import BaseModel, ConfigDict, Field
 class FloorSegmentationParams(BaseModel):
     """Floor colour model and tolerances (Lab, OpenCV 8-bit scale)."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     mode: Literal["adaptive", "fixed"] = Field("adaptive", description="adaptive: learn from the bottom rows")
     prior_bgr: tuple[int, int, int] = Field((118, 127, 136), description="expected floor colour (BGR)")

@@ -63,27 +63,28 @@ class CameraDetectionLike(Protocol):
 
 
 class PerceptionParams(BaseModel):
-    """The daemon's [perception] section."""
+    """The daemon's [perception] section (every number finite: inf / NaN are config errors)."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     points_per_beam: int = Field(9, ge=1, le=64, description="points on each ultrasonic arc")
     free_space_margin: float = Field(
-        0.15, ge=0, description="free space ends this much short of an echo / a view's edge [m]"
+        0.15, ge=0, le=2, description="free space ends this much short of an echo / a view's edge [m]"
     )
     camera_explains_tolerance: float = Field(
-        0.15, ge=0, description="an arc with a camera point within this of it is dropped [m]"
+        0.15, ge=0, le=2, description="an arc with a camera point within this of it is dropped [m]"
     )
-    cluster_distance: float = Field(0.3, gt=0, description="points closer than this are one cluster [m]")
+    cluster_distance: float = Field(0.3, gt=0, le=5, description="points closer than this are one cluster [m]")
     max_circle_radius: float = Field(
-        0.8, gt=0, description="larger camera clusters are split into several circles [m]"
+        0.8, gt=0, le=10, description="larger camera clusters are split into several circles [m]"
     )
     ultrasonic_max_circle_radius: float = Field(
-        0.2, gt=0, description="circles covering ultrasonic arcs are at most this big [m]"
+        0.2, gt=0, le=5, description="circles covering ultrasonic arcs are at most this big [m]"
     )
     safety_margin: float = Field(
         0.0,
         ge=0,
+        le=2,
         description="extra radius for sensor noise [m]; the paper's 10-20 % margin is already added by the "
         "planner (RobotParams.safety_margin inflates every obstacle), so the default adds nothing more",
     )

@@ -42,9 +42,9 @@ _NO_MATCH = 1e9
 
 
 class TrackerParams(BaseModel):
-    """Association, filtering and life-cycle settings of the tracker."""
+    """Association, filtering and life-cycle settings of the tracker (every number finite)."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     gate: float = Field(0.5, gt=0, description="largest centre distance of a detection to a predicted track [m]")
     gate_radius_factor: float = Field(
@@ -52,7 +52,7 @@ class TrackerParams(BaseModel):
     )
     confirm_hits: int = Field(2, ge=1, description="detections before a track is reported")
     miss_limit: int = Field(3, ge=1, description="consecutive misses inside the view before a track is forgotten")
-    max_age: float = Field(10.0, gt=0, description="a track not seen for this long is forgotten anyway [s]")
+    max_age: float = Field(10.0, gt=0, le=3600, description="a track not seen for this long is forgotten anyway [s]")
     tentative_max_age: float = Field(1.0, gt=0, description="an unconfirmed track not seen for this long is dropped [s]")
     measurement_sigma: float = Field(0.05, gt=0, description="std of a detected centre [m]")
     acceleration_sigma: float = Field(0.5, gt=0, description="std of an obstacle's acceleration per cycle [m/s^2]")
@@ -60,9 +60,9 @@ class TrackerParams(BaseModel):
     static_speed: float = Field(0.1, ge=0, description="speeds below this are reported as 0 [m/s]")
     velocity_significance: float = Field(2.5, ge=0, description="report a velocity only beyond this many std")
     velocity_min_hits: int = Field(5, ge=1, description="detections before a track's velocity is reported")
-    max_speed: float = Field(3.0, gt=0, description="reported speeds are clamped to this [m/s]")
+    max_speed: float = Field(3.0, gt=0, le=100, description="reported speeds are clamped to this [m/s]")
     radius_gain: float = Field(0.5, gt=0, le=1, description="weight of a new detection's radius")
-    max_tracks: int = Field(256, ge=1, description="tracks kept at most (the least recently seen go first)")
+    max_tracks: int = Field(256, ge=1, le=100_000, description="tracks kept at most (the least recently seen go first)")
     hint_max_age: float = Field(
         1.0, gt=0, le=10, description="a velocity hint (e.g. an ultrasonic range rate) is reported this long [s]"
     )

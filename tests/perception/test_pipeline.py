@@ -250,3 +250,15 @@ def test_pieces_of_a_split_wall_get_no_velocity() -> None:
     moving = ~on_wall
     assert moving.sum() == 1
     assert out.velocity[moving][0] == pytest.approx([0.0, 0.4], abs=0.1)
+
+
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [("safety_margin", math.inf), ("free_space_margin", math.nan), ("camera_explains_tolerance", 1e308),
+     ("ultrasonic_max_circle_radius", 1e9)],
+)
+def test_perception_config_refuses_non_finite_and_absurd_values(key: str, value: float) -> None:
+    from pydantic import ValidationError
+
+    with pytest.raises(ValidationError, match=key):
+        PerceptionParams(**{key: value})
