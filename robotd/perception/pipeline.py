@@ -45,7 +45,14 @@ from robotd.planning.obstacles import ObstacleSet
 from .clustering import cluster_labels
 from .clustering import fit_circles as default_fit_circles
 from .tracker import ObstacleTracker, TrackerParams
-from .ultrasonic import UltrasonicArray, arc_circles, arcs_explained, beam_free_by_sensor, beam_points, camera_disagreement
+from .ultrasonic import (
+    UltrasonicArray,
+    arc_circles,
+    arcs_explained,
+    beam_free_by_sensor,
+    beam_points,
+    camera_disagreement,
+)
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
