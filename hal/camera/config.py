@@ -26,21 +26,21 @@ class CameraConfig(BaseModel):
     backend: Literal["any", "ffmpeg", "v4l2", "gstreamer"] = Field(
         "any", description="OpenCV capture backend; 'any' lets OpenCV choose"
     )
-    frame_width: int | None = Field(None, ge=1, description="width to ask a device for [px] (streams ignore it)")
-    frame_height: int | None = Field(None, ge=1, description="height to ask a device for [px]")
-    fps: float | None = Field(None, gt=0, description="frame rate to ask a device for [1/s]")
-    open_timeout: float = Field(3.0, gt=0, description="give up opening the source after [s]")
-    read_timeout: float = Field(1.0, gt=0, description="a read that waits longer fails [s]")
-    stale_after: float = Field(0.5, gt=0, description="health is stale after this long without a new frame [s]")
+    frame_width: int | None = Field(None, ge=1, le=16384, description="width to ask a device for [px] (streams ignore it)")
+    frame_height: int | None = Field(None, ge=1, le=16384, description="height to ask a device for [px]")
+    fps: float | None = Field(None, gt=0, le=1000, description="frame rate to ask a device for [1/s]")
+    open_timeout: float = Field(3.0, gt=0, le=60, description="give up opening the source after [s]")
+    read_timeout: float = Field(1.0, gt=0, le=60, description="a read that waits longer fails [s]")
+    stale_after: float = Field(0.5, gt=0, le=60, description="health is stale after this long without a new frame [s]")
     stall_timeout: float = Field(
-        1.5, gt=0, description="no new (distinct) frame for this long: close and reopen the source [s]"
+        1.5, gt=0, le=600, description="no new (distinct) frame for this long: close and reopen the source [s]"
     )
-    reopen_backoff_initial: float = Field(0.1, gt=0, description="first wait before reopening [s]")
-    reopen_backoff_max: float = Field(5.0, gt=0, description="the wait doubles up to this [s]")
-    reopen_backoff_factor: float = Field(2.0, ge=1.0, description="growth of the wait per failed attempt")
+    reopen_backoff_initial: float = Field(0.1, gt=0, le=60, description="first wait before reopening [s]")
+    reopen_backoff_max: float = Field(5.0, gt=0, le=600, description="the wait doubles up to this [s]")
+    reopen_backoff_factor: float = Field(2.0, ge=1.0, le=10, description="growth of the wait per failed attempt")
     detect_frozen: bool = Field(True, description="a frame identical to the previous one is not new")
     join_timeout: float | None = Field(
-        None, gt=0, description="stop() waits this long for the reader thread [s]; default open/read timeout + 0.5"
+        None, gt=0, le=60, description="stop() waits this long for the reader thread [s]; default open/read timeout + 0.5"
     )
 
     @field_validator("source")
