@@ -15,7 +15,6 @@ frames_dropped (replaced by a newer frame before anyone took them), bad_frames.
 from __future__ import annotations
 
 import asyncio
-
 import threading
 import time
 from dataclasses import dataclass
