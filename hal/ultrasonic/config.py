@@ -11,9 +11,12 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from robotd.description import UltrasonicMount, paper_mounts
 
+from .plausibility import PlausibilityParams
+
 
 class _Model(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    # allow_inf_nan=False: a NaN mount or range would silently blind a sensor; it is a config error
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
 
 class UltrasonicSensorConfig(UltrasonicMount):
@@ -23,7 +26,7 @@ class UltrasonicSensorConfig(UltrasonicMount):
     port: str | None = Field(
         None, description="serial device path (e.g. /dev/serial/by-id/...); None: not connected"
     )
-    stale_after: float = Field(0.5, gt=0, description="seconds without a frame before the sensor is stale")
+    stale_after: float = Field(0.5, gt=0, le=60, description="seconds without a frame before the sensor is stale")
     baudrate: int = Field(9600, gt=0, le=4_000_000, description="serial bit rate [bit/s]")
 
 
@@ -36,9 +39,12 @@ class UltrasonicConfig(_Model):
     """The daemon's [ultrasonic] section: every sensor plus the reopen back-off of the ports."""
 
     sensors: list[UltrasonicSensorConfig] = Field(default_factory=paper_layout, max_length=16)
-    reopen_initial: float = Field(0.2, gt=0, description="first delay before reopening a lost port [s]")
-    reopen_max: float = Field(5.0, gt=0, description="longest delay between reopen attempts [s]")
+    reopen_initial: float = Field(0.2, gt=0, le=60, description="first delay before reopening a lost port [s]")
+    reopen_max: float = Field(5.0, gt=0, le=600, description="longest delay between reopen attempts [s]")
     read_chunk: int = Field(4096, ge=4, le=1 << 20, description="most bytes read from a port per wake-up")
+    plausibility: PlausibilityParams = Field(
+        default_factory=PlausibilityParams, description="limits of what a surface and a healthy line can do"
+    )
 
     @model_validator(mode="after")
     def _check(self) -> "UltrasonicConfig":

@@ -15,10 +15,10 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 class MountPose(BaseModel):
     """Where a sensor sits on the robot and where its beam axis points, in base_link."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
-    x: float = Field(description="forward offset from the base_link origin [m]")
-    y: float = Field(description="leftward offset from the base_link origin [m]")
+    x: float = Field(ge=-10, le=10, description="forward offset from the base_link origin [m]")
+    y: float = Field(ge=-10, le=10, description="leftward offset from the base_link origin [m]")
     yaw: float = Field(0.0, ge=-math.pi, le=math.pi, description="beam axis, counter-clockwise from x [rad]")
 
 
@@ -26,10 +26,11 @@ class UltrasonicMount(BaseModel):
     """One range sensor as the robot carries it: name, mount pose, beam cone and range limits.
 
     The geometry part of one [[ultrasonic.sensors]] entry (hal.ultrasonic's sensor config adds the
-    serial port and its timing).
+    serial port and its timing). A NaN mount or range would silently blind the sensor: non-finite
+    values are refused.
     """
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_\-]+$", description="unique sensor name")
     mount: MountPose
@@ -37,7 +38,7 @@ class UltrasonicMount(BaseModel):
         math.radians(15.0), gt=0, lt=math.pi / 2, description="half-angle of the beam cone [rad]"
     )
     min_range: float = Field(0.2, ge=0, description="readings below this are not trusted [m]")
-    max_range: float = Field(4.0, gt=0, description="readings beyond this mean nothing in range [m]")
+    max_range: float = Field(4.0, gt=0, le=20, description="readings beyond this mean nothing in range [m]")
 
     @model_validator(mode="after")
     def _check_range(self) -> UltrasonicMount:

@@ -45,7 +45,14 @@ from robotd.planning.obstacles import ObstacleSet
 from .clustering import cluster_labels
 from .clustering import fit_circles as default_fit_circles
 from .tracker import ObstacleTracker, TrackerParams
-from .ultrasonic import UltrasonicArray, arc_circles, arcs_explained, beam_free, beam_points
+from .ultrasonic import (
+    UltrasonicArray,
+    arc_circles,
+    arcs_explained,
+    beam_free_by_sensor,
+    beam_points,
+    camera_disagreement,
+)
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -63,29 +70,53 @@ class CameraDetectionLike(Protocol):
 
 
 class PerceptionParams(BaseModel):
-    """The daemon's [perception] section."""
+    """The daemon's [perception] section (every number finite: inf / NaN are config errors)."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     points_per_beam: int = Field(9, ge=1, le=64, description="points on each ultrasonic arc")
     free_space_margin: float = Field(
-        0.15, ge=0, description="free space ends this much short of an echo / a view's edge [m]"
+        0.15, ge=0, le=2, description="free space ends this much short of an echo / a view's edge [m]"
     )
     camera_explains_tolerance: float = Field(
-        0.15, ge=0, description="an arc with a camera point within this of it is dropped [m]"
+        0.15, ge=0, le=2, description="an arc with a camera point within this of it is dropped [m]"
     )
-    cluster_distance: float = Field(0.3, gt=0, description="points closer than this are one cluster [m]")
+    cluster_distance: float = Field(0.3, gt=0, le=5, description="points closer than this are one cluster [m]")
     max_circle_radius: float = Field(
-        0.8, gt=0, description="larger camera clusters are split into several circles [m]"
+        0.8, gt=0, le=10, description="larger camera clusters are split into several circles [m]"
     )
     ultrasonic_max_circle_radius: float = Field(
-        0.2, gt=0, description="circles covering ultrasonic arcs are at most this big [m]"
+        0.2, gt=0, le=5, description="circles covering ultrasonic arcs are at most this big [m]"
     )
     safety_margin: float = Field(
         0.0,
         ge=0,
+        le=2,
         description="extra radius for sensor noise [m]; the paper's 10-20 % margin is already added by the "
         "planner (RobotParams.safety_margin inflates every obstacle), so the default adds nothing more",
+    )
+    far_clear_sources: int = Field(
+        2,
+        ge=1,
+        le=8,
+        description="'nothing in range' shows a tracked obstacle's place free only where this many ultrasonic "
+        "cones agree (or the camera saw it free): one stuck 'far' sensor must not erase obstacles",
+    )
+    camera_disagree_cycles: int = Field(
+        3, ge=1, le=100, description="camera cycles in a row in which a sensor missed what the camera saw "
+        "before the sensor is doubted",
+    )
+    camera_disagree_tolerance: float = Field(
+        0.3, ge=0, le=4, description="a camera point this much closer than a sensor's answer is a miss [m]"
+    )
+    range_rate_samples: int = Field(
+        5, ge=2, le=50, description="echoes of one sensor in a row for a range-rate (velocity) estimate"
+    )
+    range_rate_min_speed: float = Field(
+        0.1, ge=0, le=5, description="a motion-compensated range rate below this is a static surface [m/s]"
+    )
+    range_rate_max_step: float = Field(
+        0.3, gt=0, le=4, description="an echo that moves more than this between readings starts a new history [m]"
     )
     tracker: TrackerParams = TrackerParams()
 
@@ -111,7 +142,8 @@ class PerceptionPipeline:
     """Ultrasonic + camera -> tracked obstacles. See the module docstring for the steps.
 
     sensors: the ultrasonic sensors' configs (mount poses, cones, limits); fit_circles: the circle fitter (default: robotd.perception.clustering's).
-    `stats` counts rejected input by reason; `last` is the latest `PerceptionFrame`.
+    `stats` counts rejected input by reason; `last` is the latest `PerceptionFrame`; `doubts`
+    names the ultrasonic sensors the camera contradicts (sensor name -> reason), for their health.
     """
 
     def __init__(
@@ -126,6 +158,9 @@ class PerceptionPipeline:
         self.fit_circles: CircleFitter = fit_circles or default_fit_circles
         self.stats: Counter[str] = Counter()
         self.last: PerceptionFrame | None = None
+        self.doubts: dict[str, str] = {}
+        self._disagree = np.zeros(len(self.array), dtype=np.int64)
+        self._echo_hist: list[list[tuple[float, float, float, float]]] = [[] for _ in range(len(self.array))]
 
     def reset(self) -> None:
         self.tracker.reset()
@@ -179,11 +214,15 @@ class PerceptionPipeline:
         )
         centres = np.concatenate([cam_centres, us_centres])
         radii = np.concatenate([cam_radii, us_radii])
+        hints = self._hints(self._range_rates(t, ranges, pose_arr), ranges, pose_arr, centres, radii)
         observe_velocity = np.zeros(radii.shape[0], dtype=bool)
         if cam is not None:
-            observe_velocity[: cam_radii.shape[0]] = self._whole_clusters(cam, cam_centres)
+            whole, owner = self._whole_clusters(cam, cam_centres)
+            observe_velocity[: cam_radii.shape[0]] = whole
+            hints[: cam_radii.shape[0]] = _share_within(hints[: cam_radii.shape[0]], owner)
+            self._cross_check(ranges, pose_arr, cam)
         visible = self._visibility(ranges, pose_arr, camera_visible if cam is not None else None)
-        obstacles = self.tracker.update(t, centres, radii, visible, observe_velocity)
+        obstacles = self.tracker.update(t, centres, radii, visible, observe_velocity, hints)
         self._record(t, ranges, us_points, dropped, cam, centres, radii, observe_velocity, obstacles, start, notes)
         return obstacles
 
@@ -245,28 +284,117 @@ class PerceptionPipeline:
         centres, radii = self.fit_circles(points, **kw)
         return np.asarray(centres, dtype=float).reshape(-1, 2), np.asarray(radii, dtype=float).reshape(-1)
 
-    def _whole_clusters(self, points: FloatArray, centres: FloatArray) -> BoolArray:
+    def _whole_clusters(self, points: FloatArray, centres: FloatArray) -> tuple[BoolArray, NDArray[np.intp]]:
         """(K,) True for circles that are a whole cluster of the points, False for the pieces of a
         cluster that fit_circles split (a wall, an L): where a piece's centre falls along the
-        structure depends on the split, not on any motion, so it gives no velocity."""
+        structure depends on the split, not on any motion, so it gives no velocity. Also (K,)
+        the cluster of each circle."""
         if centres.shape[0] == 0 or points.shape[0] == 0:
-            return np.zeros(centres.shape[0], dtype=bool)
+            return np.zeros(centres.shape[0], dtype=bool), np.zeros(centres.shape[0], dtype=np.intp)
         labels = cluster_labels(points, self.params.cluster_distance)
         d2 = ((points[None, :, :] - centres[:, None, :]) ** 2).sum(axis=-1)
-        owner = labels[np.argmin(d2, axis=1)]
-        return np.bincount(owner, minlength=int(labels.max()) + 1)[owner] == 1
+        owner = np.asarray(labels[np.argmin(d2, axis=1)], dtype=np.intp)
+        return np.bincount(owner, minlength=int(labels.max()) + 1)[owner] == 1, owner
+
+    def _range_rates(self, t: float, ranges: FloatArray, pose: FloatArray) -> FloatArray:
+        """(S,) each sensor's surface velocity along its beam axis [m/s] (negative: approaching),
+        nan when unknown or insignificant. For a static surface the range changes by minus the
+        sensor's displacement along the beam, so the compensated range c = r + (S - S0) . u stays
+        put; its least-squares slope over the last range_rate_samples echoes is the surface's
+        own speed along the beam. An arc slides along a wall with the robot, but its range along
+        the beam does not move with it: this is the velocity an ultrasonic-only track can have."""
+        p = self.params
+        poses = self.array.sensor_poses(pose)
+        out = np.full(len(self.array), np.nan)
+        echo = self.array.echoes(ranges)
+        for i in range(len(self.array)):
+            hist = self._echo_hist[i]
+            if not echo[i]:
+                hist.clear()
+                continue
+            sample = (float(t), float(ranges[i]), float(poses[i, 0]), float(poses[i, 1]))
+            if hist and (abs(hist[-1][1] - sample[1]) > p.range_rate_max_step or t - hist[-1][0] > 0.5
+                         or t <= hist[-1][0]):
+                hist.clear()
+            hist.append(sample)
+            del hist[: -p.range_rate_samples]
+            if len(hist) < p.range_rate_samples:
+                continue
+            h = np.asarray(hist)
+            u = np.array([math.cos(poses[i, 2]), math.sin(poses[i, 2])])
+            comp = h[:, 1] + (h[:, 2:4] - h[0, 2:4]) @ u
+            tt = h[:, 0] - h[:, 0].mean()
+            slope = float((tt * (comp - comp.mean())).sum() / max((tt * tt).sum(), 1e-12))
+            if slope <= -p.range_rate_min_speed:  # approaching only: a wall grazed by the cone's edge
+                # keeps its range while the robot drives along it, which reads as receding
+                out[i] = slope
+                self.stats["range_rate_hints"] += 1
+        return out
+
+    def _hints(
+        self, rates: FloatArray, ranges: FloatArray, pose: FloatArray, centres: FloatArray, radii: FloatArray
+    ) -> FloatArray:
+        """(K, 2) velocity hints [m/s] for this cycle's circles: a sensor's approach rate along its
+        beam axis goes to every circle (its own arc's, or the camera's where the camera explained
+        the arc) that touches the echo: centre inside the cone widened by the circle, and the
+        echo's range within the circle's radius + camera_explains_tolerance of the centre's.
+        The fastest approach wins where several sensors claim one circle. nan rows: no hint."""
+        hints = np.full((radii.shape[0], 2), np.nan)
+        moving = np.flatnonzero(np.isfinite(rates))
+        if moving.size == 0 or radii.shape[0] == 0:
+            return hints
+        poses = self.array.sensor_poses(pose)[moving]
+        rel = centres[:, None, :] - poses[None, :, :2]  # (K, M, 2)
+        rho = np.hypot(rel[..., 0], rel[..., 1])
+        bearing = np.arctan2(rel[..., 1], rel[..., 0]) - poses[None, :, 2]
+        bearing = (bearing + np.pi) % (2.0 * np.pi) - np.pi
+        widen = np.arcsin(np.minimum(1.0, radii[:, None] / np.maximum(rho, 1e-9)))
+        tol = self.params.camera_explains_tolerance
+        touches = (np.abs(bearing) <= self.array.half_angles[moving] + widen) & (
+            np.abs(rho - ranges[moving]) <= radii[:, None] + tol
+        )
+        rate = np.where(touches, rates[moving][None, :], np.inf)  # approach rates are negative
+        best = np.argmin(rate, axis=1)
+        has = np.isfinite(rate[np.arange(rate.shape[0]), best])
+        yaw = poses[best[has], 2]
+        r = rate[np.flatnonzero(has), best[has]]
+        hints[has] = np.column_stack([r * np.cos(yaw), r * np.sin(yaw)])
+        return hints
+
+    def _cross_check(self, ranges: FloatArray, pose: FloatArray, cam: FloatArray) -> None:
+        """Per sensor: did it miss, this camera cycle, an obstacle the camera located in its cone?
+        After camera_disagree_cycles in a row the sensor is in `doubts`."""
+        p = self.params
+        missed = camera_disagreement(self.array, ranges, pose, cam, p.camera_disagree_tolerance)
+        self._disagree = np.where(missed, self._disagree + 1, 0)
+        self.stats["camera_disagreements"] += int(missed.sum())
+        doubts: dict[str, str] = {}
+        for i in np.flatnonzero(self._disagree >= p.camera_disagree_cycles):
+            name = self.array.names[i]
+            answer = "nothing in range" if np.isposinf(ranges[i]) else f"{ranges[i]:.2f} m"
+            doubts[name] = f"answered {answer} for {int(self._disagree[i])} camera cycles while the camera saw an obstacle closer in its cone"
+        self.doubts = doubts
 
     def _visibility(
         self, ranges: FloatArray, pose: FloatArray, camera_visible: ArrayLike | None
     ) -> Callable[[FloatArray], BoolArray]:
+        """Where a missing detection counts as a miss: inside an ultrasonic cone short of its echo,
+        inside the camera's free floor, or inside 'nothing in range' cones only where
+        far_clear_sources of them agree (one stuck 'far' sensor never clears a track)."""
         margin = self.params.free_space_margin
         region = self._camera_region(camera_visible, margin)
+        far = np.isposinf(ranges)
+        need = self.params.far_clear_sources
 
         def visible(q: FloatArray) -> BoolArray:
-            seen = beam_free(self.array, ranges, pose, q, margin)
+            free = beam_free_by_sensor(self.array, ranges, pose, q, margin)
+            seen = free[:, ~far].any(axis=1)
             if region is not None:
                 seen |= np.asarray(shapely.contains_xy(region, q[:, 0], q[:, 1]), dtype=bool)
-            return seen
+            far_votes = free[:, far].sum(axis=1)
+            unconfirmed = ~seen & (far_votes > 0) & (far_votes < need)
+            self.stats["far_clear_unconfirmed"] += int(unconfirmed.sum())
+            return seen | (far_votes >= need)
 
         return visible
 
@@ -315,3 +443,16 @@ class PerceptionPipeline:
             compute_ms=(time.perf_counter() - start) * 1e3,
             notes=notes,
         )
+
+
+def _share_within(hints: FloatArray, group: NDArray[np.intp]) -> FloatArray:
+    """(K, 2) hints where every member of a group (the pieces of one camera cluster: one object)
+    gets the group's fastest hint; rows of groups without a hint stay nan."""
+    out = hints.copy()
+    has = np.isfinite(hints).all(axis=1)
+    for g in np.unique(group[has]):
+        members = group == g
+        cand = np.flatnonzero(members & has)
+        best = cand[np.argmax(np.hypot(hints[cand, 0], hints[cand, 1]))]
+        out[members] = hints[best]
+    return out

@@ -553,9 +553,11 @@ class Daemon:
         wheel_speeds = np.array([_or_nan(w.velocity) if ok else math.nan
                                  for w, ok in zip((ms.left, ms.right), fresh, strict=True)])
         v, w = (float(x) for x in wheels_to_twist(wheel_speeds, cfg.planning.robot.half_track))
+        self.ultrasonic.motion(now, v, w)  # the plausibility checks need the robot's motion
         ranges = self.ultrasonic.ranges(now)
         detection = self.camera_worker.take() if self.camera_worker is not None else None
         obstacles = self.pipeline.update_with_detection(now, pose, ranges, detection)
+        self.ultrasonic.cross_check(self.pipeline.doubts)
         self.last_obstacles = obstacles
         return Reading(stamp, ms, pose, wheel_speeds, (v, w), obstacles)
 
@@ -572,7 +574,12 @@ class Daemon:
         cam_age = self.camera.health.age(now) if self.camera is not None else None
         ms = r.motors_state
         encoder_age = max(ms.left.encoder_age, ms.right.encoder_age)
-        for change in self.stale.evaluate(us_ages, cam_age, encoder_age, limits):
+        degraded = self.ultrasonic.degraded(now)
+        cam_doubt = self.camera.health.degraded_reason(now) if self.camera is not None else None
+        if cam_doubt is not None:
+            degraded["camera"] = cam_doubt
+        self.reporter.degraded_events(degraded)
+        for change in self.stale.evaluate(us_ages, cam_age, encoder_age, limits, degraded=degraded):
             self.reporter.stale_event(change)
         driving = (self.goal is not None and not self.goal_reached and not self.unreachable_reason) or self.jog.active(now)
         at_start = cfg.control.activate == "at_start" and not self.restart_hold
@@ -691,7 +698,7 @@ class Daemon:
             ms = self.motors.state()
             log.info("motors stopped: left %s, right %s (last heartbeats)", ms.left.axis_state, ms.right.axis_state)
         if self.ultrasonic is not None:
-            self.ultrasonic.close()
+            await self.ultrasonic.shutdown()
         self.controller.runner.close()
         if self.sim is not None:
             with contextlib.suppress(Exception):

@@ -95,6 +95,7 @@ class Reporter:
         self.publisher: TelemetryPublisher | None = None
         self._last_health_t = -math.inf
         self._last_health_states: tuple[Any, ...] = ()
+        self._degraded: dict[str, str] = {}
         self._last_status: tuple[str, str] = ("", "")
         self._last_status_t = -math.inf
 
@@ -110,6 +111,16 @@ class Reporter:
     def report(self, kind: str, message: str, severity: str, data: dict[str, Any]) -> None:
         """The motor supervisor's report(kind, message, severity, data) hook."""
         self.event(kind, message, severity, data)
+
+    def degraded_events(self, degraded: dict[str, str]) -> None:
+        """sensor_degraded when a sensor's data becomes doubted (name -> reason), sensor_recovered
+        when it is trusted again."""
+        for name in degraded.keys() - self._degraded.keys():
+            self.event("sensor_degraded", f"{name} degraded: {degraded[name]}", Severity.WARNING,
+                       {"component": name, "reason": degraded[name]})
+        for name in self._degraded.keys() - degraded.keys():
+            self.event("sensor_recovered", f"{name} trusted again", Severity.INFO, {"component": name})
+        self._degraded = dict(degraded)
 
     def stale_event(self, change: StaleChange) -> None:
         if change.stale:
