@@ -316,8 +316,9 @@ def _a02yyuw_parser_target() -> Target:
 
 
 def _a02yyuw_port_target() -> Target:
-    from hal.ultrasonic import MountPose, UltrasonicPort, UltrasonicSensorConfig
+    from hal.ultrasonic import UltrasonicPort, UltrasonicSensorConfig
     from hal.ultrasonic.frame import encode_frame
+    from robotd.description import MountPose
 
     cfg = UltrasonicSensorConfig(name="fuzz", mount=MountPose(x=0.375, y=0.0, yaw=0.0), max_range=4.5)
 
@@ -400,7 +401,7 @@ def _command_target() -> Target:
 
 
 # ---------------------------------------------------------------------------- config
-_IMPLAUSIBLE_MAGNITUDE = 1e9  # a configured number this large (a size, a time, a speed) is absurd
+_IMPLAUSIBLE_MAGNITUDE = 1e9  # a configured number this large (a count, a time, a speed) is absurd
 _TOML_VALUES = ("inf", "-inf", "nan", "+inf", "1e999", "1e9", '"inf"', '"1.5"', "-0.0", "0", "1e300", "2147483648")
 
 
@@ -445,7 +446,7 @@ def _config_target() -> Target:
         if bad:
             return Outcome.NONFINITE, f"config keys {bad}"
         huge = [p for p in _paths(dumped, lambda v: isinstance(v, (int, float)) and _max_magnitude(v) >= _IMPLAUSIBLE_MAGNITUDE)
-                if not p.split(" = ")[0].endswith("seed")]
+                if not p.split(" = ")[0].endswith(("seed", "_size"))]  # byte sizes: bounded by their models
         if huge:
             return Outcome.IMPLAUSIBLE, f"config keys {huge}"
         return Outcome.ACCEPTED

@@ -23,7 +23,7 @@ class DWAParams(_Params):
 
     v_resolution: float = Field(0.1, gt=0, description="linear speed sampling step [m/s]")
     omega_resolution: float = Field(0.05, gt=0, description="yaw rate sampling step [rad/s]")
-    window_time: float = Field(0.1, gt=0, description="Δt of eq 9: one control period [s] (robotd: 1 / control.rate_hz unless set)")
+    window_time: float = Field(0.1, gt=0, le=10, description="Δt of eq 9: one control period [s] (robotd: 1 / control.rate_hz unless set)")
     horizon: float = Field(3.0, gt=0, le=30, description="rollout length of each candidate [s]")
     rollout_dt: float = Field(0.25, gt=0, description="rollout sampling step [s]")
     stop_horizon: float = Field(
@@ -136,7 +136,7 @@ class ControllerParams(_Params):
     """Everything the controller needs; the daemon's [planning] section."""
 
     planner: Literal["classic-dwa", "dwa-mpa", "dwa-impa"] = "dwa-impa"
-    control_period: float = Field(0.1, gt=0, description="control step [s] (10 Hz)")
+    control_period: float = Field(0.1, gt=0, le=10, description="control step [s] (10 Hz)")
     robot: RobotParams = RobotParams()
     dwa: DWAParams = DWAParams()
     classic: ClassicDWAParams = ClassicDWAParams()

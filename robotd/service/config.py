@@ -93,9 +93,9 @@ class GoalLimits(_Section):
 class StalePolicy(_Section):
     """What a sensor kind's stale data does to the robot."""
 
-    max_age: float = Field(gt=0, description="data older than this is stale [s]")
+    max_age: float = Field(gt=0, le=60, description="data older than this is stale [s]")
     action: Literal["slow", "stop"] = Field(description="slow: cap the wheel speeds at speed_cap; stop: brake to zero")
-    speed_cap: float = Field(0.15, ge=0, description="wheel rim speed cap while stale with action slow [m/s]")
+    speed_cap: float = Field(0.15, ge=0, le=20, description="wheel rim speed cap while stale with action slow [m/s]")
 
 
 class MotorFaultPolicy(_Section):
@@ -104,8 +104,8 @@ class MotorFaultPolicy(_Section):
     action: Literal["recover", "latch"] = Field(
         "recover", description="recover: re-arm when the fault clears; latch: stay stopped until cmd/resume"
     )
-    recovery_delay: float = Field(1.0, ge=0, description="the fault must be gone this long before re-arming [s]")
-    retry_interval: float = Field(2.0, gt=0, description="wait between failed re-arm attempts [s]")
+    recovery_delay: float = Field(1.0, ge=0, le=600, description="the fault must be gone this long before re-arming [s]")
+    retry_interval: float = Field(2.0, gt=0, le=600, description="wait between failed re-arm attempts [s]")
     max_attempts: int = Field(0, ge=0, le=10_000, description="failed re-arm attempts before latching; 0: no limit")
 
 
@@ -132,7 +132,7 @@ class SafetyConfig(_Section):
 class ControlConfig(_Section):
     """The control loop: rate, deadline, when the motors are armed."""
 
-    rate_hz: float = Field(10.0, gt=0, le=100, description="control rate [Hz]; sets planning.control_period")
+    rate_hz: float = Field(10.0, ge=0.1, le=100, description="control rate [Hz]; sets planning.control_period")
     deadline: float | None = Field(
         None, gt=0, description="a cycle must end this long after its scheduled start [s]; unset: one period"
     )
@@ -365,11 +365,11 @@ MAX_LOCAL_EVALUATIONS = 20_000  # local.mpa.population x local.mpa.iterations, e
 def _check_sizes(planning: ControllerParams) -> None:
     """ValueError naming the keys when the sizes they imply are beyond the bounds above."""
     r, d, g = planning.robot, planning.dwa, planning.global_planner
-    n_v = math.floor((r.v_max - r.v_min) / d.v_resolution) + 1
-    n_w = math.floor(2 * r.omega_max / d.omega_resolution) + 1
+    n_v = (r.v_max - r.v_min) / d.v_resolution + 1  # floats: huge ratios compare, never overflow
+    n_w = 2 * r.omega_max / d.omega_resolution + 1
     if n_v * n_w > MAX_DWA_CANDIDATES:
         raise ValueError(
-            f"planning.dwa.v_resolution = {d.v_resolution:g}, omega_resolution = {d.omega_resolution:g}: {n_v} x {n_w}"
+            f"planning.dwa.v_resolution = {d.v_resolution:g}, omega_resolution = {d.omega_resolution:g}: {n_v:.0f} x {n_w:.0f}"
             f" speed samples; expected at most {MAX_DWA_CANDIDATES} candidates (coarser resolutions)"
         )
     for name, horizon in (("horizon", d.horizon), ("stop_horizon", d.stop_horizon)):
@@ -397,7 +397,7 @@ def load_sim_scenario(sim: SimConfig) -> ScenarioInfo:
     """The scenario named by sim.scenario, through the sim host (ValueError naming the key)."""
     try:
         return load_scenario(sim.scenario)
-    except ValueError as exc:
+    except (ValueError, OSError) as exc:  # OSError: e.g. a name too long for a file path
         raise ValueError(f"sim.scenario = {sim.scenario!r}: {exc}") from None
 
 

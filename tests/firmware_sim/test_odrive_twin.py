@@ -13,7 +13,7 @@ import pytest
 
 from firmware_sim.faults import LossyDelayLink
 from firmware_sim.odrive import FirstOrderPlant, OdriveTwin, OdriveTwinConfig, twin_config_for
-from hal.motors.config import MotorsConfig, WheelTransmission
+from hal.motors.config import MotorsConfig
 from hal.motors.odrive_protocol import (
     AxisError,
     AxisState,
@@ -34,6 +34,7 @@ from hal.motors.odrive_protocol import (
     decode,
     encode,
 )
+from robotd.description import WheelTransmission
 
 DT = 0.005  # half the encoder period: every cyclic due time is hit well inside a tick
 

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 from hal.health import Health, HealthState
-from hal.ultrasonic import MountPose, UltrasonicConfig, UltrasonicDriver, UltrasonicSensorConfig, encode_frame
+from hal.ultrasonic import UltrasonicConfig, UltrasonicDriver, UltrasonicSensorConfig, encode_frame
+from robotd.description import MountPose
 from robotd.service.config import SafetyConfig, StalePolicy
 from robotd.service.safety import Limits, StaleSensors
 
