@@ -10,7 +10,6 @@ from pydantic import ValidationError
 
 from hal.health import HealthState
 from hal.ultrasonic import (
-    MountPose,
     PlausibilityParams,
     UltrasonicConfig,
     UltrasonicDriver,
@@ -19,6 +18,7 @@ from hal.ultrasonic import (
     checksum,
     encode_frame,
 )
+from robotd.description import MountPose
 
 DT = 0.1  # the sensor's frame period [s]
 
