@@ -2,7 +2,7 @@
 
 The control loop calls `update()` once per cycle with the driver's state and what it wants (the
 motors armed or not); lifecycle transitions (`activate`, `clear_and_activate`, `deactivate`, a
-re-configure with a fresh driver) run as asyncio tasks, one at a time, so the loop never waits
+re-configure in place) run as asyncio tasks, one at a time, so the loop never waits
 for the devices. `send()` writes the cycle's wheel command when the driver is active and no
 transition runs; it is also what feeds the ODrive watchdog.
 
@@ -11,8 +11,8 @@ not, failing sends, a failed arming. A fault always stops the robot (the loop ho
 `fault` is set) and is reported once (event ``fault``; ``fault_cleared`` when it is gone).
 Recovery (`MotorFaultPolicy`): with ``recover``, once both nodes have been heard again for
 ``recovery_delay`` seconds, the driver re-arms through the explicit sequence — after a heartbeat
-loss a full re-configure (the node may have rebooted and lost its control mode and limits:
-shut the driver down, build a new one, configure), then `clear_and_activate` (Clear_Errors,
+loss a full re-configure in place (the node may have rebooted and lost its control mode and
+limits: deactivate, cleanup, configure the same driver), then `clear_and_activate` (Clear_Errors,
 closed-loop control confirmed by heartbeats). Failed attempts are retried every
 ``retry_interval`` and, with ``max_attempts``, latch. With ``latch`` the fault latches at once.
 A latched fault holds the robot until `resume()` (cmd/resume).
@@ -35,6 +35,7 @@ from collections import Counter
 from collections.abc import Callable, Coroutine
 from typing import Any
 
+from hal.component import Lifecycle
 from hal.motors.base import MotorDriver, MotorError, MotorsState
 
 from .config import MotorFaultPolicy
@@ -49,7 +50,8 @@ Report = Callable[[str, str, str, dict[str, Any]], None]
 
 
 class MotorSupervisor:
-    """factory() builds a configured-but-unopened driver (called again for a re-configure)."""
+    """factory() builds an unconfigured driver (called again only if a re-configure finds the
+    driver shut down)."""
 
     def __init__(
         self,
@@ -68,7 +70,7 @@ class MotorSupervisor:
         self.disarm_when_idle = disarm_when_idle
         self.idle_disarm_delay = idle_disarm_delay
         self.driver: MotorDriver = factory()
-        self.generation = 0  # bumps when the driver is replaced: wheel positions restart
+        self.generation = 0  # bumps at every re-configure: wheel positions restart
         self.fault = ""
         self.latched = False
         self.estopped = False
@@ -258,10 +260,17 @@ class MotorSupervisor:
         self._armed(f"motors re-armed after: {self.fault or 'fault'}")
 
     async def _reconfigure(self) -> None:
-        old = self.driver
-        with contextlib.suppress(MotorError):
-            await old.shutdown()
-        self.driver = self._factory()
+        """The same driver re-configured in place (deactivate -> cleanup -> configure, the HAL
+        component lifecycle); only a driver already shut down is replaced by a fresh one."""
+        d = self.driver
+        if d.lifecycle == Lifecycle.ACTIVE:
+            with contextlib.suppress(MotorError):
+                await d.deactivate()  # inactive afterwards even when the IDLE is not confirmed
+        if d.lifecycle == Lifecycle.INACTIVE:
+            with contextlib.suppress(MotorError):
+                await d.cleanup()
+        if d.lifecycle == Lifecycle.FINALIZED:
+            self.driver = self._factory()
         self.generation += 1
         self.counters["reconfigures"] += 1
         await self.driver.configure()

@@ -104,6 +104,7 @@ def test_heartbeat_loss_stops_and_reports_then_recovers(tmp_path) -> None:
         obs = Observer(port, cfg.robot_id)
         try:
             assert wait_for(lambda: moving(obs))
+            driver = rd.daemon.motors.driver
             rd.rig.set_can_silent("left", True)
             assert wait_for(lambda: any("heartbeat lost: left" in e["message"] for e in obs.events("fault")))
             assert wait_for(lambda: _mode(obs) == "fault" and _still(obs))
@@ -121,9 +122,11 @@ def test_heartbeat_loss_stops_and_reports_then_recovers(tmp_path) -> None:
             def motor_counters() -> dict:
                 return next(c for c in obs.latest("health")["components"] if c["name"] == "motors")["counters"]
 
-            # re-configured (a fresh driver: the node may have rebooted), then re-armed
+            # re-configured in place (the node may have rebooted: deactivate, cleanup, configure the
+            # same driver), then re-armed
             assert wait_for(lambda: motor_counters().get("supervisor.recoveries", 0) >= 1)
             assert motor_counters().get("supervisor.reconfigures", 0) >= 1
+            assert rd.daemon.motors.driver is driver
             assert _twin_states(rd) == ["CLOSED_LOOP_CONTROL", "CLOSED_LOOP_CONTROL"]
         finally:
             obs.close()
