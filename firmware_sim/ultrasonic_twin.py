@@ -18,6 +18,7 @@ The world is anything with `raycast(origins (N,2), angles (N,), max_range) -> (N
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import math
 import os
 import pty
@@ -33,7 +34,6 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from hal.ultrasonic.frame import FRAME_LENGTH, MAX_DISTANCE_MM, encode_frame
 from robotd.description import UltrasonicMount
-import contextlib
 
 FloatArray = NDArray[np.float64]
 

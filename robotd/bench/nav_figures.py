@@ -4,17 +4,18 @@ the paper's figure 6), MPA convergence curves, per-step timing histogram, contro
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from firmware_sim.world import Scenario, World  # noqa: E402
-from firmware_sim.world.reference_path import ReferencePath  # noqa: E402
+from firmware_sim.world import Scenario, World
+from firmware_sim.world.reference_path import ReferencePath
 
 PLANNER_COLOURS = {"classic-dwa": "tab:orange", "dwa-mpa": "tab:blue", "dwa-impa": "tab:green"}
 

@@ -15,8 +15,9 @@ full iteration count whatever the machine's load. Measured per run:
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 

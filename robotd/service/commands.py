@@ -40,7 +40,7 @@ class Workspace(BaseModel):
     margin: float = Field(0.0, ge=0, description="goals must be at least this far inside the border [m]")
 
     @model_validator(mode="after")
-    def _check(self) -> "Workspace":
+    def _check(self) -> Workspace:
         if not (self.x_max - self.x_min > 2 * self.margin and self.y_max - self.y_min > 2 * self.margin):
             raise ValueError(
                 f"workspace is empty: x [{self.x_min}, {self.x_max}], y [{self.y_min}, {self.y_max}],"
@@ -68,7 +68,7 @@ class GoalPolicy(BaseModel):
     max_tolerance: float = Field(5.0, gt=0, description="largest arrival radius accepted [m]")
 
     @model_validator(mode="after")
-    def _check(self) -> "GoalPolicy":
+    def _check(self) -> GoalPolicy:
         if not self.min_tolerance <= self.default_tolerance <= self.max_tolerance:
             raise ValueError(
                 f"default_tolerance {self.default_tolerance} must lie in"
@@ -105,11 +105,11 @@ class Decision:
     reason: str = ""
 
     @classmethod
-    def accept(cls, reason: str = "") -> "Decision":
+    def accept(cls, reason: str = "") -> Decision:
         return cls(True, reason)
 
     @classmethod
-    def reject(cls, reason: str) -> "Decision":
+    def reject(cls, reason: str) -> Decision:
         return cls(False, reason)
 
 

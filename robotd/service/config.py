@@ -251,7 +251,7 @@ class DaemonConfig(_Section):
     ros2: Ros2Config = Ros2Config()
 
     @model_validator(mode="after")
-    def _resolve(self) -> "DaemonConfig":
+    def _resolve(self) -> DaemonConfig:
         scenario = load_sim_scenario(self.sim) if self.sim.enabled else None
         updates: dict[str, Any] = {}
 

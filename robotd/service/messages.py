@@ -179,7 +179,7 @@ class ObstaclesMsg(_Message):
     @classmethod
     def from_obstacle_set(
         cls, robot_id: str, stamp_ns: int, obstacles: ObstacleSet, frame: Literal["odom", "map"] = "odom"
-    ) -> "ObstaclesMsg":
+    ) -> ObstaclesMsg:
         """Build from the planning core's ``ObstacleSet`` (rows with non-finite values are left out)."""
         rows = np.column_stack(
             [obstacles.center, obstacles.semi_axes, obstacles.exponents, obstacles.yaw, obstacles.velocity]
@@ -211,7 +211,7 @@ class PlanMsg(_Message):
     xi: float = Field(description="sigmoid avoidance gain ξ (eq 15), 0..1")
 
     @classmethod
-    def from_diagnostics(cls, robot_id: str, stamp_ns: int, diagnostics: Diagnostics) -> "PlanMsg":
+    def from_diagnostics(cls, robot_id: str, stamp_ns: int, diagnostics: Diagnostics) -> PlanMsg:
         """Build from ``robotd.planning.types.Diagnostics`` (non-finite values become null or are dropped)."""
         gp = np.asarray(diagnostics.global_path, dtype=float).reshape(-1, 2)
         lt = np.asarray(diagnostics.local_trajectory, dtype=float).reshape(-1, 3)

@@ -90,7 +90,7 @@ class Notifier:
             self._sock.close()
             self._sock = None
 
-    def __enter__(self) -> "Notifier":
+    def __enter__(self) -> Notifier:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -132,7 +132,7 @@ class Watchdog:
         self.withheld = 0
 
     @classmethod
-    def from_env(cls, notifier: Notifier, env: Mapping[str, str] | None = None) -> "Watchdog":
+    def from_env(cls, notifier: Notifier, env: Mapping[str, str] | None = None) -> Watchdog:
         return cls(notifier, watchdog_interval(env) if notifier.enabled else None)
 
     @property

@@ -56,7 +56,7 @@ class ZenohAuth(BaseModel):
     password_file: Path | None = Field(None, description="file whose first line is this robot's password")
 
     @model_validator(mode="after")
-    def _check(self) -> "ZenohAuth":
+    def _check(self) -> ZenohAuth:
         if (self.user is None) != (self.password_file is None):
             raise ValueError("zenoh.auth: user and password_file go together (give both or neither)")
         if self.user is None and self.dictionary_file is None:
@@ -112,7 +112,7 @@ class ZenohConfig(BaseModel):
         return _check_endpoints(f"zenoh.{info.field_name}", v)
 
     @model_validator(mode="after")
-    def _check(self) -> "ZenohConfig":
+    def _check(self) -> ZenohConfig:
         if self.mode == "client" and not self.routers:
             raise ValueError("zenoh.routers: client mode needs at least one router endpoint")
         if self.mode == "peer" and not self.listen:

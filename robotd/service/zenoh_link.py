@@ -202,7 +202,7 @@ class TelemetryPublisher:
         for p in self._publishers.values():
             p.undeclare()
 
-    def __enter__(self) -> "TelemetryPublisher":
+    def __enter__(self) -> TelemetryPublisher:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -364,7 +364,7 @@ class CommandServer:
         self._queryable.undeclare()
         self._thread.join(timeout)
 
-    def __enter__(self) -> "CommandServer":
+    def __enter__(self) -> CommandServer:
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -23,7 +23,7 @@ from robotd.service.daemon import Daemon
 from robotd.service.messages import CommandReply
 from robotd.service.zenoh_config import client_config
 from robotd.service.zenoh_link import open_client, send_command
-from tests.service.conftest import free_port, wait_until
+from tests.service.conftest import wait_until
 
 #: a short empty corridor: long enough to keep driving while faults are switched
 CORRIDOR = """

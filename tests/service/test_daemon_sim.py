@@ -8,7 +8,7 @@ import pytest
 from robotd.service.messages import TELEMETRY
 from robotd.service.recorder import iter_recording
 from tests.service.conftest import free_port
-from tests.service.daemon_support import SHORT_FIELD, Observer, RunningDaemon, scenario_file, sim_config, wait_for
+from tests.service.daemon_support import SHORT_FIELD, Observer, RunningDaemon, scenario_file, sim_config
 
 pytestmark = pytest.mark.timeout(180)
 

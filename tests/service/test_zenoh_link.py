@@ -14,7 +14,7 @@ import zenoh
 
 from robotd.service import messages as m
 from robotd.service.commands import Decision, GoalPolicy, OperatorCommand, Workspace
-from robotd.service.recorder import iter_recording, Recorder
+from robotd.service.recorder import Recorder, iter_recording
 from robotd.service.zenoh_config import ZenohConfig, client_config, router_config
 from robotd.service.zenoh_link import (
     CommandServer,
@@ -169,12 +169,11 @@ def test_a_recorder_as_sink_records_what_was_published(
     sessions: list[zenoh.Session], port: int, tmp_path: Path
 ) -> None:
     robot = _robot(sessions, port)
-    with Recorder(tmp_path / "run.mcap", "r1") as rec:
-        with TelemetryPublisher(robot, "r1", sinks=[rec.record]) as pub:
-            for k in range(5):
-                pub.publish("state", samples.state("r1", cycle=k))
-            pub.publish("plan", samples.plan("r1"))
-            assert pub.flush()
+    with Recorder(tmp_path / "run.mcap", "r1") as rec, TelemetryPublisher(robot, "r1", sinks=[rec.record]) as pub:
+        for k in range(5):
+            pub.publish("state", samples.state("r1", cycle=k))
+        pub.publish("plan", samples.plan("r1"))
+        assert pub.flush()
     got = list(iter_recording(tmp_path / "run.mcap"))
     assert [r.topic for r in got] == ["state"] * 5 + ["plan"]
     assert [r.message["cycle"] for r in got[:5]] == [0, 1, 2, 3, 4]
