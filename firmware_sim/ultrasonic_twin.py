@@ -201,7 +201,7 @@ class UltrasonicTwin:
         """The bytes every sensor sends in this emission, faults applied (advances fault state)."""
         measured = self.measure_mm()
         out: dict[str, bytes] = {}
-        for name, mm in zip(self.names, measured):
+        for name, mm in zip(self.names, measured, strict=True):
             f = self.faults[name]
             if f.stopped:
                 self._carry[name] = b""

@@ -14,12 +14,12 @@ from __future__ import annotations
 import socket
 import threading
 from collections import Counter
-from enum import Enum
+from enum import StrEnum
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
 
 
-class StreamFault(str, Enum):
+class StreamFault(StrEnum):
     """Faults of the camera stream."""
 
     NONE = "none"

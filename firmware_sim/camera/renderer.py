@@ -295,7 +295,7 @@ class CameraRenderer:
 
     def _faces(self, view: SceneView) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, NDArray[np.int64]]:
         """All vertical faces: A (F,2), B (F,2), heights (F,), base colour (F,3), owner (F,) (-1: wall)."""
-        A, B, H, C, O = [], [], [], [], []
+        A, B, H, C, owners = [], [], [], [], []
         obstacle = np.asarray(self.params.obstacle_bgr, np.float64)
         bad = 0
         for i, outline in enumerate(view.outlines):
@@ -317,7 +317,7 @@ class CameraRenderer:
             if view.colours is not None and i < len(view.colours):
                 colour = np.asarray(view.colours[i], np.float64)
             C.append(np.repeat(colour[None], len(q), 0))
-            O.append(np.full(len(q), i))
+            owners.append(np.full(len(q), i))
         if view.bounds is not None:
             x0, y0, x1, y1 = view.bounds
             cw = np.array([[x0, y0], [x0, y1], [x1, y1], [x1, y0]], dtype=np.float64)  # interior on the right
@@ -325,13 +325,13 @@ class CameraRenderer:
             B.append(np.roll(cw, -1, axis=0))
             H.append(np.full(4, self.params.wall_height))
             C.append(np.repeat(np.asarray(self.params.wall_bgr, np.float64)[None], 4, 0))
-            O.append(np.full(4, -1))
+            owners.append(np.full(4, -1))
         self.stats.bad_outlines = bad
         if not A:
             z = np.zeros((0, 2))
             return z, z, np.zeros(0), np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
         return (np.concatenate(A), np.concatenate(B), np.concatenate(H), np.concatenate(C),
-                np.concatenate(O).astype(np.int64))
+                np.concatenate(owners).astype(np.int64))
 
     def render(self, view: SceneView, noise: bool = True) -> NDArray[np.uint8]:
         """Draw one frame: (H,W,3) BGR uint8."""

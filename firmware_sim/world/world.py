@@ -212,7 +212,7 @@ class World:
         Circles as a 64-gon, superquadrics as a 256-gon on the true curve, polygons exactly.
         """
         refs, _ = self.obstacle_states()
-        return [s.outline_at(r) for s, r in zip(self._shapes, refs)]
+        return [s.outline_at(r) for s, r in zip(self._shapes, refs, strict=True)]
 
     def ideal_obstacles(self, include_walls: bool = True) -> Primitives:
         """The obstacles as analytic primitives, at the current time, with current velocities.

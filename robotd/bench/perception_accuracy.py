@@ -83,7 +83,10 @@ def run_case(case: Case, model: CameraModel, renderer: CameraRenderer, params: C
     image = renderer.render(SceneView([outline], [0.6], pose))
     if jpeg_quality < 100:
         ok, buf = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, jpeg_quality])
-        image = cv2.imdecode(buf, cv2.IMREAD_COLOR)
+        decoded = cv2.imdecode(buf, cv2.IMREAD_COLOR) if ok else None
+        if decoded is None:
+            raise RuntimeError(f"JPEG round trip at quality {jpeg_quality} failed")
+        image = np.asarray(decoded, dtype=np.uint8)
     detector = CameraObstacleDetector(model, params)
     t0 = time.perf_counter()
     det = detector.detect(image, pose)

@@ -135,5 +135,5 @@ class LoopStats:
             for q in (50, 99):
                 value = ring.percentile(q)
                 if value is not None:
-                    out[f"{name}_us_p{q}"] = int(round(value * 1e3))
+                    out[f"{name}_us_p{q}"] = round(value * 1e3)
         return out

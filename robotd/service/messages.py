@@ -190,7 +190,7 @@ class ObstaclesMsg(_Message):
             robot_id=robot_id,
             stamp_ns=stamp_ns,
             frame=frame,
-            obstacles=[Obstacle(**dict(zip(keys, map(float, row)))) for row in good],
+            obstacles=[Obstacle(**dict(zip(keys, map(float, row), strict=True))) for row in good],
         )
 
 

@@ -108,9 +108,8 @@ def watchdog_interval(env: Mapping[str, str] | None = None, pid: int | None = No
     if not usec.isdigit() or int(usec) == 0:
         return None
     watchdog_pid = env.get("WATCHDOG_PID", "")
-    if watchdog_pid:
-        if not watchdog_pid.isdigit() or int(watchdog_pid) != (os.getpid() if pid is None else pid):
-            return None
+    if watchdog_pid and (not watchdog_pid.isdigit() or int(watchdog_pid) != (os.getpid() if pid is None else pid)):
+        return None
     return int(usec) / 2e6
 
 

@@ -29,5 +29,5 @@ def test_sensors_mode_sees_the_obstacle_ahead_through_the_drivers():
     assert err[best] < 0.15 and abs(found.semi_axes[best, 0] - 0.5) < 0.2
     # nothing is made up: every circle lies on true geometry, up to an ultrasonic arc's width
     truth = shapely.union_all([shapely.Polygon(o) for o in world.outlines()] + [shapely.box(0, 0, 10, 8).exterior])
-    for c, r in zip(found.center, found.semi_axes[:, 0]):
+    for c, r in zip(found.center, found.semi_axes[:, 0], strict=True):
         assert truth.distance(shapely.Point(c)) - r < 0.6

@@ -54,7 +54,7 @@ def test_targets_report_misses() -> None:
     ok = [_rec("env1", "reached"), _rec("unreachable", "unreachable")]
     text = targets_section(ok)
     assert "**missed**" not in text
-    bad = ok + [_rec("env2", "collision", collision=True, path_ratio=None), _rec("env3", "reached", path_ratio=1.3)]
+    bad = [*ok, _rec("env2", "collision", collision=True, path_ratio=None), _rec("env3", "reached", path_ratio=1.3)]
     text = targets_section(bad)
     lines = {line.split("|")[1].strip(): line for line in text.splitlines()[2:]}
     assert "**missed**" in lines["zero collisions in every run (dwa-impa)"]

@@ -75,7 +75,7 @@ def test_toml_syntax_error_is_a_scenario_error() -> None:
 
 
 def test_unknown_names_and_paths(tmp_path: Path) -> None:
-    with pytest.raises(ScenarioError, match="shipped: .*env1"):
+    with pytest.raises(ScenarioError, match=r"shipped: .*env1"):
         load_scenario("env99")
     f = tmp_path / "mine.toml"
     f.write_text(HEAD)

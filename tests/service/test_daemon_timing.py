@@ -9,7 +9,7 @@ from robotd.service.loop_timing import CycleSchedule, LoopStats
 
 def test_slots_stay_on_the_grid_without_drift() -> None:
     s = CycleSchedule(start=100.0, period=0.1, max_lateness=0.5)
-    for k in range(1, 1001):
+    for _ in range(1, 1001):
         # each cycle ends a little late, but never by half a period: no slot is skipped
         assert s.advance(s.due + 0.04) == 0
     assert s.due == pytest.approx(100.0 + 1000 * 0.1, abs=1e-9)

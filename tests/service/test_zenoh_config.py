@@ -73,7 +73,7 @@ def test_bad_auth_sections(kwargs: dict, message: str) -> None:
 
 
 def test_bad_operator_name() -> None:
-    with pytest.raises(ValidationError, match="zenoh.acl.operators"):
+    with pytest.raises(ValidationError, match=r"zenoh.acl.operators"):
         ZenohAcl(operators=["bad user"])
 
 
@@ -94,7 +94,7 @@ def test_client_mode_connects_to_the_routers(tmp_path: Path) -> None:
 
 def test_auth_files_are_checked_when_the_session_config_is_built(tmp_path: Path) -> None:
     missing = ZenohConfig(auth=ZenohAuth(dictionary_file=tmp_path / "nope.txt"))
-    with pytest.raises(ZenohConfigError, match="zenoh.auth.dictionary_file: cannot read"):
+    with pytest.raises(ZenohConfigError, match=r"zenoh.auth.dictionary_file: cannot read"):
         session_config(missing)
     bad = tmp_path / "bad.txt"
     bad.write_text("alice:pw\nbob-without-password\n")
@@ -102,7 +102,7 @@ def test_auth_files_are_checked_when_the_session_config_is_built(tmp_path: Path)
         read_dictionary_users(bad)
     empty_pw = tmp_path / "empty"
     empty_pw.write_text("\n")
-    with pytest.raises(ZenohConfigError, match="password_file: .* is empty"):
+    with pytest.raises(ZenohConfigError, match=r"password_file: .* is empty"):
         session_config(ZenohConfig(auth=ZenohAuth(user="r", password_file=empty_pw)))
 
 

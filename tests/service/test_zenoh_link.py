@@ -69,7 +69,7 @@ def _publish_until_seen(pub: TelemetryPublisher, inbox: _Inbox, topic: str, msg:
     key = m.telemetry_key(pub.robot_id, topic)
 
     def seen() -> bool:
-        if key in inbox.keys():
+        if key in inbox.keys():  # noqa: SIM118 - _Inbox is not a dict; keys() is a snapshot under its lock
             return True
         pub.publish(topic, msg)
         return False
@@ -358,7 +358,7 @@ def test_two_robots_in_client_mode_through_one_router(sessions: list[zenoh.Sessi
             pub.close()
         sub.undeclare()
     assert inbox.keys() == {"robot/alpha/state", "robot/bravo/state"}
-    assert {b["robot_id"] for k in inbox.keys() for b, _ in inbox.by_key[k]} == {"alpha", "bravo"}
+    assert {b["robot_id"] for k in inbox.keys() for b, _ in inbox.by_key[k]} == {"alpha", "bravo"}  # noqa: SIM118 - _Inbox is not a dict
 
 
 def test_no_router_is_a_clear_error(port: int) -> None:
