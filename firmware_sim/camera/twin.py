@@ -153,7 +153,8 @@ class CameraTwin:
                 view = self._snapshot()
             image = self.renderer.render(view)
             if self.server.fault is StreamFault.RESIZED:
-                image = cv2.resize(image, (self.model.width // 2, self.model.height // 2))
+                half = cv2.resize(image, (self.camera.width // 2, self.camera.height // 2))
+                image = np.asarray(half, dtype=np.uint8)
         except Exception as exc:  # a broken scene must not end the twin
             self.counters["render_errors"] += 1
             self.counters[f"render_error:{type(exc).__name__}"] += 1

@@ -209,6 +209,14 @@ def test_broken_scene_is_counted_not_fatal():
     assert twin.counters["render_errors"] == 1
 
 
+def test_resized_fault_renders_half_size_frames():
+    twin = CameraTwin(lambda: SceneView([box(2.0, -0.3, 2.5, 0.3)], [0.5], np.zeros(3)))
+    twin.set_fault("resized")
+    img = twin.render_once()
+    assert img.shape == (120, 160, 3) and img.dtype == np.uint8
+    assert twin.counters["render_errors"] == 0 and img.any()  # rendered, not the black error frame
+
+
 class TinyWorld:
     """The protocol the twin types against: outlines(), obstacle_height(i), robot_pose, bounds."""
 
