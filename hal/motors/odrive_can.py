@@ -38,6 +38,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import can
 
@@ -444,8 +445,9 @@ class OdriveCanMotors(MotorDriver):
 
     def _open_bus(self) -> can.BusABC:
         cfg = self.config
+        options: dict[str, Any] = dict(cfg.bus_options)  # interface-specific keywords, not in can.Bus's signature
         try:
-            return can.Bus(interface=cfg.interface, channel=cfg.channel, bitrate=cfg.bitrate, **cfg.bus_options)
+            return can.Bus(interface=cfg.interface, channel=cfg.channel, bitrate=cfg.bitrate, **options)
         except (can.CanError, ImportError, OSError, ValueError) as exc:
             raise MotorBusError(f"cannot open CAN bus {self._bus_name()}: {exc}") from exc
 

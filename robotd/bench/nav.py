@@ -36,7 +36,7 @@ from .nav_episode import PERCEPTION_MODES, PLANNERS, run_episode
 DEFAULT_SCENARIOS = ("env1", "env2", "env3")
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("nav", help="closed-loop navigation benchmark (scenarios x planners x seeds)")
     p.add_argument(
         "--scenario",

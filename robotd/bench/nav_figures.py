@@ -79,8 +79,8 @@ def convergence_figure(curves: Mapping[str, Sequence[Sequence[float]]], path: Pa
         return None
     fig, ax = plt.subplots(figsize=(7, 4.5))
     palette = {"original": "tab:blue", "improved": "tab:green", "dwa-mpa": "tab:blue", "dwa-impa": "tab:green"}
-    for name, runs in curves.items():
-        runs = [np.asarray(c, dtype=float) for c in runs if len(c)]
+    for name, curves_of_name in curves.items():
+        runs = [np.asarray(c, dtype=float) for c in curves_of_name if len(c)]
         if not runs:
             continue
         colour = palette.get(name, "tab:purple")
@@ -112,7 +112,7 @@ def step_time_figure(runs: Sequence[dict[str, Any]], path: Path) -> Path | None:
     bins = np.logspace(np.log10(max(min(values), 1e-2)), np.log10(max(values) * 1.01), 60)
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for planner, vs in by.items():
-        ax.hist(vs, bins=bins, histtype="step", lw=1.5, color=_colour(planner), label=f"{planner} ({len(vs)} steps)")
+        ax.hist(vs, bins=bins.tolist(), histtype="step", lw=1.5, color=_colour(planner), label=f"{planner} ({len(vs)} steps)")
     ax.axvline(100.0, color="k", ls=":", lw=1.0, label="control period (100 ms)")
     ax.set_xscale("log")
     ax.set_xlabel("controller step wall time [ms] (global plans excluded)")

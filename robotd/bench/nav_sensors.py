@@ -16,6 +16,7 @@ itself runs on odometry).
 from __future__ import annotations
 
 import cv2
+import numpy as np
 
 from firmware_sim.camera.renderer import CameraRenderer
 from firmware_sim.camera.twin import view_of
@@ -49,7 +50,8 @@ def sensors_perception(world: World, seed: int) -> Perception:
             driver.ports[name].feed(data, now=w.time)
         image = renderer.render(view_of(w))
         ok, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
-        frame = cv2.imdecode(jpeg, cv2.IMREAD_COLOR) if ok else image
+        decoded = cv2.imdecode(jpeg, cv2.IMREAD_COLOR) if ok else None
+        frame = image if decoded is None else np.asarray(decoded, dtype=np.uint8)  # as if the JPEG were lossless
         detection = detector.detect(frame, w.robot_pose)
         obstacles = pipeline.update_with_detection(w.time, w.robot_pose, driver.ranges(now=w.time), detection)
         return Perceived(w.robot_pose, w.encoder_speeds(), ObstacleSet.concat([obstacles, walls]))

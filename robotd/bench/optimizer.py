@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 
-from robotd.planning.mpa import minimize
+from robotd.planning.mpa import Variant, minimize
 
 from .functions import FUNCTIONS
 from .report import table, write_json
@@ -26,7 +26,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def benchmark(function: str, dim: int, population: int, iterations: int, seeds: int, variant: str, fads: float) -> dict:
+def benchmark(function: str, dim: int, population: int, iterations: int, seeds: int, variant: Variant, fads: float) -> dict:
     f, bound = FUNCTIONS[function]
     lo, hi = -bound * np.ones(dim), bound * np.ones(dim)
     best, evaluations = [], 0

@@ -28,7 +28,7 @@ CASES = {
 }
 
 
-def _planner_obstacles(world):  # type: ignore[no-untyped-def]
+def _planner_obstacles(world):
     """The world's true obstacles as the planner's ObstacleSet, in either tree (the twin has its own
     primitives since the robot-description change; before it, World returned an ObstacleSet)."""
     try:

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import re
 import time
-from typing import Any, Literal
+from typing import Any, Final, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
@@ -25,7 +25,7 @@ from robotd.planning.types import Diagnostics
 
 from .modes import Mode, Severity
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION: Final = 1
 
 #: A robot id is one zenoh key chunk without wildcards or special characters.
 ROBOT_ID_PATTERN = r"^[A-Za-z0-9_\-]{1,64}$"

@@ -136,7 +136,7 @@ class MotorFaultMonitor:
         reasons: list[str] = []
         lost = False
         for name in ("left", "right"):
-            wheel = state.wheel(name)  # type: ignore[arg-type]
+            wheel = state.wheel(name)
             age = wheel.heartbeat_age
             if not age <= self.heartbeat_timeout:
                 lost = True

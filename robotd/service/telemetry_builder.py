@@ -11,6 +11,8 @@ import math
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
+import numpy as np
+
 from hal.ultrasonic.driver import UltrasonicDriver
 from robotd.planning.types import Goal
 
@@ -48,10 +50,10 @@ def state_msg(
     robot_id: str,
     stamp_ns: int,
     *,
-    pose: Sequence[float],
+    pose: Sequence[float] | np.ndarray,
     twist: tuple[float, float],
-    wheel_speeds: Sequence[float],
-    wheel_command: Sequence[float],
+    wheel_speeds: Sequence[float] | np.ndarray,
+    wheel_command: Sequence[float] | np.ndarray,
     mode: str,
     reason: str,
     goal: Goal | None,
@@ -71,7 +73,7 @@ def state_msg(
         velocity=Twist2D(v=_num(twist[0]), omega=_num(twist[1])),
         wheel_speeds=WheelPair(left=_num(wheel_speeds[0]), right=_num(wheel_speeds[1])),
         wheel_command=WheelPair(left=_num(wheel_command[0]), right=_num(wheel_command[1])),
-        mode=mode,  # type: ignore[arg-type]
+        mode=mode,
         reason=reason[:_MAX_REASON],
         goal=goal_info(goal),
         distance_to_goal=distance,
@@ -120,7 +122,7 @@ def health_msg(
     return HealthMsg(
         robot_id=robot_id,
         stamp_ns=stamp_ns,
-        overall=overall_state(components),  # type: ignore[arg-type]
+        overall=overall_state(components),
         components=comps,
         loop=LoopHealth(
             period_s=loop.period,
@@ -182,8 +184,8 @@ def event_msg(
     return EventMsg(
         robot_id=robot_id,
         stamp_ns=stamp_ns,
-        kind=kind,  # type: ignore[arg-type]
-        severity=severity,  # type: ignore[arg-type]
+        kind=kind,
+        severity=severity,
         message=message[:_MAX_REASON],
         data=clean,
     )

@@ -429,16 +429,17 @@ class CommandServer:
         try:
             answer = self._handler(command)
             if isinstance(answer, Future):
+                future = answer
                 try:
-                    answer = answer.result(self.timeout)
+                    answer = future.result(self.timeout)
                 except FutureTimeout:
-                    if answer.cancel():
+                    if future.cancel():
                         self._counters.add("timeouts")
                         return Decision.reject(
                             f"the daemon did not decide within {self.timeout:g} s; command not applied"
                         )
                     # The daemon is deciding right now: its decision is the truth, wait for it.
-                    answer = answer.result(self.timeout)
+                    answer = future.result(self.timeout)
         except CancelledError:
             self._counters.add("timeouts")
             return Decision.reject("the daemon cancelled the command; not applied")
