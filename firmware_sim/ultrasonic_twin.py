@@ -18,6 +18,7 @@ The world is anything with `raycast(origins (N,2), angles (N,), max_range) -> (N
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import math
 import os
 import pty
@@ -33,7 +34,6 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from hal.ultrasonic.frame import FRAME_LENGTH, MAX_DISTANCE_MM, encode_frame
 from robotd.description import UltrasonicMount
-import contextlib
 
 FloatArray = NDArray[np.float64]
 
@@ -201,7 +201,7 @@ class UltrasonicTwin:
         """The bytes every sensor sends in this emission, faults applied (advances fault state)."""
         measured = self.measure_mm()
         out: dict[str, bytes] = {}
-        for name, mm in zip(self.names, measured):
+        for name, mm in zip(self.names, measured, strict=True):
             f = self.faults[name]
             if f.stopped:
                 self._carry[name] = b""

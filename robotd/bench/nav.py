@@ -18,9 +18,10 @@ import re
 import sys
 import time
 import traceback
+from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 from tqdm import tqdm
 
@@ -35,7 +36,7 @@ from .nav_episode import PERCEPTION_MODES, PLANNERS, run_episode
 DEFAULT_SCENARIOS = ("env1", "env2", "env3")
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("nav", help="closed-loop navigation benchmark (scenarios x planners x seeds)")
     p.add_argument(
         "--scenario",

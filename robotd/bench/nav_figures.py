@@ -4,17 +4,18 @@ the paper's figure 6), MPA convergence curves, per-step timing histogram, contro
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from firmware_sim.world import Scenario, World  # noqa: E402
-from firmware_sim.world.reference_path import ReferencePath  # noqa: E402
+from firmware_sim.world import Scenario, World
+from firmware_sim.world.reference_path import ReferencePath
 
 PLANNER_COLOURS = {"classic-dwa": "tab:orange", "dwa-mpa": "tab:blue", "dwa-impa": "tab:green"}
 
@@ -78,8 +79,8 @@ def convergence_figure(curves: Mapping[str, Sequence[Sequence[float]]], path: Pa
         return None
     fig, ax = plt.subplots(figsize=(7, 4.5))
     palette = {"original": "tab:blue", "improved": "tab:green", "dwa-mpa": "tab:blue", "dwa-impa": "tab:green"}
-    for name, runs in curves.items():
-        runs = [np.asarray(c, dtype=float) for c in runs if len(c)]
+    for name, curves_of_name in curves.items():
+        runs = [np.asarray(c, dtype=float) for c in curves_of_name if len(c)]
         if not runs:
             continue
         colour = palette.get(name, "tab:purple")
@@ -111,7 +112,7 @@ def step_time_figure(runs: Sequence[dict[str, Any]], path: Path) -> Path | None:
     bins = np.logspace(np.log10(max(min(values), 1e-2)), np.log10(max(values) * 1.01), 60)
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for planner, vs in by.items():
-        ax.hist(vs, bins=bins, histtype="step", lw=1.5, color=_colour(planner), label=f"{planner} ({len(vs)} steps)")
+        ax.hist(vs, bins=bins.tolist(), histtype="step", lw=1.5, color=_colour(planner), label=f"{planner} ({len(vs)} steps)")
     ax.axvline(100.0, color="k", ls=":", lw=1.0, label="control period (100 ms)")
     ax.set_xscale("log")
     ax.set_xlabel("controller step wall time [ms] (global plans excluded)")

@@ -41,6 +41,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic_core import ErrorDetails
 
 from hal.camera.config import CameraConfig
 from hal.motors.config import MotorsConfig
@@ -251,7 +252,7 @@ class DaemonConfig(_Section):
     ros2: Ros2Config = Ros2Config()
 
     @model_validator(mode="after")
-    def _resolve(self) -> "DaemonConfig":
+    def _resolve(self) -> DaemonConfig:
         scenario = load_sim_scenario(self.sim) if self.sim.enabled else None
         updates: dict[str, Any] = {}
 
@@ -441,7 +442,7 @@ def _first_model(annotation: Any) -> type[BaseModel] | None:
     return None
 
 
-def _describe(err: dict[str, Any]) -> str:
+def _describe(err: ErrorDetails) -> str:
     loc = tuple(p for p in err["loc"])
     key = ".".join(f"[{p}]" if isinstance(p, int) else str(p) for p in loc).replace(".[", "[")
     kind = err["type"]

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import re
 import time
-from typing import Any, Literal
+from typing import Any, Final, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
@@ -25,7 +25,7 @@ from robotd.planning.types import Diagnostics
 
 from .modes import Mode, Severity
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION: Final = 1
 
 #: A robot id is one zenoh key chunk without wildcards or special characters.
 ROBOT_ID_PATTERN = r"^[A-Za-z0-9_\-]{1,64}$"
@@ -183,7 +183,7 @@ class ObstaclesMsg(_Message):
     @classmethod
     def from_obstacle_set(
         cls, robot_id: str, stamp_ns: int, obstacles: ObstacleSet, frame: Literal["odom", "map"] = "odom"
-    ) -> "ObstaclesMsg":
+    ) -> ObstaclesMsg:
         """Build from the planning core's ``ObstacleSet`` (rows with non-finite values are left out)."""
         rows = np.column_stack(
             [obstacles.center, obstacles.semi_axes, obstacles.exponents, obstacles.yaw, obstacles.velocity]
@@ -194,7 +194,7 @@ class ObstaclesMsg(_Message):
             robot_id=robot_id,
             stamp_ns=stamp_ns,
             frame=frame,
-            obstacles=[Obstacle(**dict(zip(keys, map(float, row)))) for row in good],
+            obstacles=[Obstacle(**dict(zip(keys, map(float, row), strict=True))) for row in good],
         )
 
 
@@ -215,7 +215,7 @@ class PlanMsg(_Message):
     xi: float = Field(description="sigmoid avoidance gain ξ (eq 15), 0..1")
 
     @classmethod
-    def from_diagnostics(cls, robot_id: str, stamp_ns: int, diagnostics: Diagnostics) -> "PlanMsg":
+    def from_diagnostics(cls, robot_id: str, stamp_ns: int, diagnostics: Diagnostics) -> PlanMsg:
         """Build from ``robotd.planning.types.Diagnostics`` (non-finite values become null or are dropped)."""
         gp = np.asarray(diagnostics.global_path, dtype=float).reshape(-1, 2)
         lt = np.asarray(diagnostics.local_trajectory, dtype=float).reshape(-1, 3)

@@ -90,7 +90,7 @@ class Notifier:
             self._sock.close()
             self._sock = None
 
-    def __enter__(self) -> "Notifier":
+    def __enter__(self) -> Notifier:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -108,9 +108,8 @@ def watchdog_interval(env: Mapping[str, str] | None = None, pid: int | None = No
     if not usec.isdigit() or int(usec) == 0:
         return None
     watchdog_pid = env.get("WATCHDOG_PID", "")
-    if watchdog_pid:
-        if not watchdog_pid.isdigit() or int(watchdog_pid) != (os.getpid() if pid is None else pid):
-            return None
+    if watchdog_pid and (not watchdog_pid.isdigit() or int(watchdog_pid) != (os.getpid() if pid is None else pid)):
+        return None
     return int(usec) / 2e6
 
 
@@ -132,7 +131,7 @@ class Watchdog:
         self.withheld = 0
 
     @classmethod
-    def from_env(cls, notifier: Notifier, env: Mapping[str, str] | None = None) -> "Watchdog":
+    def from_env(cls, notifier: Notifier, env: Mapping[str, str] | None = None) -> Watchdog:
         return cls(notifier, watchdog_interval(env) if notifier.enabled else None)
 
     @property

@@ -202,7 +202,7 @@ class TelemetryPublisher:
         for p in self._publishers.values():
             p.undeclare()
 
-    def __enter__(self) -> "TelemetryPublisher":
+    def __enter__(self) -> TelemetryPublisher:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -364,7 +364,7 @@ class CommandServer:
         self._queryable.undeclare()
         self._thread.join(timeout)
 
-    def __enter__(self) -> "CommandServer":
+    def __enter__(self) -> CommandServer:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -429,16 +429,17 @@ class CommandServer:
         try:
             answer = self._handler(command)
             if isinstance(answer, Future):
+                future = answer
                 try:
-                    answer = answer.result(self.timeout)
+                    answer = future.result(self.timeout)
                 except FutureTimeout:
-                    if answer.cancel():
+                    if future.cancel():
                         self._counters.add("timeouts")
                         return Decision.reject(
                             f"the daemon did not decide within {self.timeout:g} s; command not applied"
                         )
                     # The daemon is deciding right now: its decision is the truth, wait for it.
-                    answer = answer.result(self.timeout)
+                    answer = future.result(self.timeout)
         except CancelledError:
             self._counters.add("timeouts")
             return Decision.reject("the daemon cancelled the command; not applied")
