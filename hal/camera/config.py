@@ -53,7 +53,7 @@ class CameraConfig(BaseModel):
         return v
 
     @model_validator(mode="after")
-    def _check(self) -> "CameraConfig":
+    def _check(self) -> CameraConfig:
         if isinstance(self.source, str) and not self.source.strip():
             raise ValueError("source must not be empty: a device index, a path or a URL")
         if self.reopen_backoff_max < self.reopen_backoff_initial:

@@ -17,8 +17,9 @@ from __future__ import annotations
 import asyncio
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 import cv2
 import numpy as np
@@ -224,7 +225,7 @@ def _open_opencv_capture(cfg: CameraConfig) -> cv2.VideoCapture:
         cv2.CAP_PROP_READ_TIMEOUT_MSEC, int(cfg.read_timeout * 1000),
     ]
     if cfg.backend == "ffmpeg":
-        cap = cv2.VideoCapture(cfg.source, api, timeouts + [cv2.CAP_PROP_N_THREADS, 1])
+        cap = cv2.VideoCapture(cfg.source, api, [*timeouts, cv2.CAP_PROP_N_THREADS, 1])
     elif cfg.backend == "gstreamer":
         cap = cv2.VideoCapture(cfg.source, api, timeouts)
     elif cfg.backend == "any" and isinstance(cfg.source, str):

@@ -47,7 +47,7 @@ class UltrasonicConfig(_Model):
     )
 
     @model_validator(mode="after")
-    def _check(self) -> "UltrasonicConfig":
+    def _check(self) -> UltrasonicConfig:
         names = [s.name for s in self.sensors]
         duplicates = sorted({n for n in names if names.count(n) > 1})
         if duplicates:
@@ -56,7 +56,7 @@ class UltrasonicConfig(_Model):
             raise ValueError(f"reopen_max ({self.reopen_max}) must be >= reopen_initial ({self.reopen_initial})")
         return self
 
-    def with_ports(self, ports: dict[str, str]) -> "UltrasonicConfig":
+    def with_ports(self, ports: dict[str, str]) -> UltrasonicConfig:
         """A copy with the named sensors' ports replaced (e.g. by a twin's pty paths)."""
         unknown = sorted(set(ports) - {s.name for s in self.sensors})
         if unknown:

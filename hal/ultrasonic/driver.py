@@ -14,6 +14,7 @@ at the limit). Times are `time.monotonic()` seconds (or the injected clock's).
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import math
 import time
 import warnings
@@ -270,15 +271,11 @@ class UltrasonicPort:
         ser, fd = self._serial, self._fd
         self._serial, self._fd = None, None
         if fd is not None and self._loop is not None:
-            try:
+            with contextlib.suppress(ValueError, OSError):
                 self._loop.remove_reader(fd)
-            except (ValueError, OSError):
-                pass
         if ser is not None:
-            try:
+            with contextlib.suppress(serial.SerialException, OSError):
                 ser.close()
-            except (serial.SerialException, OSError):
-                pass
         self.parser.reset()
 
 

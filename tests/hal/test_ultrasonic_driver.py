@@ -4,6 +4,7 @@ range limits, staleness, ports that are missing, wrong or vanish, and the config
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import math
 import os
 import pty
@@ -42,10 +43,8 @@ class RawPty:
 
     def close(self) -> None:
         for fd in (self.master, self.slave):
-            try:
+            with contextlib.suppress(OSError):
                 os.close(fd)
-            except OSError:
-                pass
         if self.link is not None and self.link.is_symlink():
             self.link.unlink()
 

@@ -95,7 +95,7 @@ def test_reset_forgets_a_partial_frame() -> None:
 def test_any_chunking_gives_the_same_frames(values: list[int], cuts: list[int]) -> None:
     stream = b"".join(encode_frame(mm) for mm in values)
     points = sorted({min(c, len(stream)) for c in cuts})
-    chunks = [stream[a:b] for a, b in zip([0, *points], [*points, len(stream)])]
+    chunks = [stream[a:b] for a, b in zip([0, *points], [*points, len(stream)], strict=False)]
     parser = FrameParser()
     out: list[int] = []
     for chunk in chunks:
@@ -109,7 +109,7 @@ def test_any_chunking_gives_the_same_frames(values: list[int], cuts: list[int]) 
     garbage=st.lists(st.binary(max_size=12).map(lambda b: b.replace(b"\xff", b"\x00")), min_size=1, max_size=20),
 )
 def test_frames_survive_garbage_without_headers(values: list[int], garbage: list[bytes]) -> None:
-    stream = b"".join(g + encode_frame(mm) for g, mm in zip(garbage * len(values), values))
+    stream = b"".join(g + encode_frame(mm) for g, mm in zip(garbage * len(values), values, strict=False))
     parser = FrameParser()
     assert parser.feed(stream) == values
     assert parser.counters["bad_checksum"] == 0
