@@ -19,7 +19,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import cv2
 import numpy as np
@@ -195,11 +195,12 @@ class CameraDriver(Component):
                 elif cfg.detect_frozen and prev is not None and np.array_equal(image, prev):
                     self.health.count("frozen_frames")
                 else:
-                    prev = image
+                    frame = cast(NDArray[np.uint8], image)  # checked above: 8-bit, 3 channels
+                    prev = frame
                     last_new = now
                     self._backoff = cfg.reopen_backoff_initial
                     self.health.clear_fault()
-                    self._publish(image, now)
+                    self._publish(frame, now)
                 if now - last_new > cfg.stall_timeout:
                     self.health.count("stall_reopens")
                     cap.release()
