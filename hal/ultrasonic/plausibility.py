@@ -44,6 +44,10 @@ class PlausibilityParams(BaseModel):
         1.0, ge=0, le=10, description="fastest a surface moves along a beam on its own [m/s]"
     )
     jump_tolerance: float = Field(0.05, ge=0, le=4, description="range noise allowed on top of motion [m]")
+    frame_interval: float = Field(
+        0.09, ge=0, le=1, description="shortest time between two frames of a sensor (A02YYUW: ~0.1 s); frames read "
+        "together in one wake-up (a late loop) carry one stamp but were measured this far apart at least [s]"
+    )
     hold_max_age: float = Field(
         0.5, gt=0, le=5, description="a held reading with no next reading within this is dropped [s]"
     )
@@ -201,7 +205,7 @@ class Plausibility:
             return True
         if math.isinf(a.range_m) or math.isinf(b.range_m):
             return a.range_m == b.range_m
-        dt = abs(b.stamp - a.stamp)
+        dt = max(abs(b.stamp - a.stamp), self.params.frame_interval)
         allowed = (self._speed + self.params.max_surface_speed) * dt + self.params.jump_tolerance
         return abs(b.range_m - a.range_m) <= allowed
 

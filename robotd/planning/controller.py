@@ -293,15 +293,15 @@ class Controller:
             self._plan_invalid = False
             self.failures = 0
             return True
-        if plan.failure in (PlanFailure.GOAL_OUTSIDE, PlanFailure.GOAL_BLOCKED, PlanFailure.NO_ROUTE):
+        if plan.failure in (PlanFailure.GOAL_OUTSIDE, PlanFailure.NO_ROUTE):
             self.unreachable_reason = plan.reason
             # proven on the map the plan saw: re-checked when that map changes
             self._unreachable_map = static_rows(self._request_static) if self._request_static is not None else None
             return False
-        self._register_failure(plan.reason)
+        self._register_failure(plan.reason, plan.failure)
         return False
 
-    def _register_failure(self, reason: str) -> None:
+    def _register_failure(self, reason: str, failure: PlanFailure = PlanFailure.NOT_FOUND) -> None:
         gp = self.params.global_planner
         self.failures += 1
         if self.failures == 1:
@@ -309,9 +309,12 @@ class Controller:
         still_usable = self.plan is not None and not self._plan_invalid
         failing_for = self._now - self._failing_since
         # A failed search is not a proof: only the route layer's complete search (or a goal
-        # outside the workspace) makes a goal unreachable. Without the route layer, the old rule.
+        # outside the workspace) makes a goal unreachable. A goal inside a perceived obstacle is
+        # retried (a false or passing detection on the goal is common with real sensors) and
+        # unreachable once it has stayed blocked as long as the old rule's failures take; so is
+        # any failure without the route layer.
         if (
-            not gp.route
+            (failure is PlanFailure.GOAL_BLOCKED or not gp.route)
             and self.failures >= gp.max_failures
             and failing_for >= gp.unreachable_after
             and not still_usable

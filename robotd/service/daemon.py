@@ -634,6 +634,12 @@ class Daemon:
             g = self.goal
             self._event("goal_unreachable", f"goal ({g.x:g}, {g.y:g}) unreachable: {self.unreachable_reason}", Severity.WARNING,
                         {"x": g.x, "y": g.y, "reason": self.unreachable_reason})
+        elif cmd.status == "navigating" and self.unreachable_reason:
+            # the controller withdrew its verdict: the map it was proven on changed (a route re-opened)
+            g = self.goal
+            self._event("goal_accepted", f"goal ({g.x:g}, {g.y:g}) reachable again (was: {self.unreachable_reason})",
+                        data={"x": g.x, "y": g.y})
+            self.unreachable_reason = ""
 
     def _mode(self, cmd: Command, limits: Limits) -> tuple[Mode, str]:
         assert self.motors is not None

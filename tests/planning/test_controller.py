@@ -70,11 +70,12 @@ def test_non_finite_input_brakes_and_names_it(field):
     assert np.all(np.isfinite(cmd.wheel_speeds))
 
 
-def test_goal_inside_an_obstacle_is_unreachable_within_a_second():
+def test_goal_inside_an_obstacle_is_unreachable_once_it_stays_blocked():
     ctl = Controller()
+    gp = ctl.params.global_planner
     obstacle = ObstacleSet.circles([[10, 10]], 1.0)
     t, cmd = 0.0, None
-    while t < 1.0:
+    while t < gp.unreachable_after + 2.0:
         cmd = ctl.step(Observation(t, np.array([1.0, 1.0, 0.0]), np.zeros(2), obstacle, Goal(10.0, 10.2)))
         if cmd.status == "unreachable":
             break
@@ -100,10 +101,11 @@ def test_a_false_obstacle_on_the_goal_that_goes_away_is_not_fatal():
     ctl = Controller(ControllerParams(workspace=(0, 0, 12, 6)))
     ghost = ObstacleSet.circles([[11.0, 3.0]], 0.3)
     pose = np.array([1.0, 3.0, 0.0])
-    for k in range(20):  # 2 s of a detection sitting on the goal: unreachable on that map
+    for k in range(20):  # 2 s of a detection sitting on the goal: retried, not given up
         cmd = ctl.step(Observation(0.1 * k, pose, np.zeros(2), ghost, Goal(11.0, 3.0)))
-    assert cmd.status == "unreachable"
-    for k in range(20, 40):  # the map changed: checked again, and the goal is reachable
+    assert cmd.status != "unreachable" and ctl.failures >= 1
+    assert cmd.wheel_speeds == pytest.approx([0, 0])
+    for k in range(20, 40):  # the detection went away: the goal is reachable
         cmd = ctl.step(Observation(0.1 * k, pose, np.zeros(2), ObstacleSet.empty(), Goal(11.0, 3.0)))
     assert cmd.status == "navigating" and ctl.failures == 0 and len(ctl.global_path) > 2
 
