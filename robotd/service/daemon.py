@@ -69,6 +69,7 @@ from .camera_worker import CameraWorker
 from .commands import Decision, OperatorCommand
 from .config import DaemonConfig, load_sim_scenario
 from .jog import Jog
+from .loop_gc import LoopGc
 from .loop_timing import CycleSchedule, LoopStats
 from .messages import now_ns
 from .modes import Mode, Outcome, Severity
@@ -139,6 +140,7 @@ class Daemon:
         self.ready = asyncio.Event()
         self.summary = RunSummary()
         self.stats = LoopStats(config.control.period, config.control.deadline_s)
+        self.loop_gc = LoopGc(min_slack=0.25 * config.control.period)
         self.sim: SimHost | None = None
         self.motors: MotorSupervisor | None = None
         self.ultrasonic: UltrasonicDriver | None = None
@@ -458,6 +460,16 @@ class Daemon:
         assert loop is not None
         ctl = self.config.control
         schedule = CycleSchedule(loop.time(), ctl.period, ctl.max_lateness)
+        self.loop_gc.start()  # the collector only in the slack after a cycle (loop_gc.py)
+        try:
+            await self._run_cycles(loop, schedule)
+        finally:
+            self.loop_gc.close()
+            g = self.loop_gc
+            log.info("gc between cycles: %d collections (%.1f ms max, %.0f ms in all), %d skipped for lack of slack",
+                     g.collections, g.max_collect_s * 1e3, g.collect_s * 1e3, g.skipped)
+
+    async def _run_cycles(self, loop: asyncio.AbstractEventLoop, schedule: CycleSchedule) -> None:
         while not self._stop.is_set():
             delay = schedule.due - loop.time()
             if delay > 0:
@@ -475,6 +487,7 @@ class Daemon:
             self._track_lateness(record.deadline_missed)
             self.stats.skipped(schedule.advance(loop.time()))
             self._verdict(ended)
+            self.loop_gc.after_cycle(schedule.due - loop.time())
             # Yield twice: in the next loop iteration this task resumes before the I/O callbacks
             # (CAN, serial) that iteration's poll found; the second yield lets them run first, so
             # a late cycle still reads the frames that arrived during the previous one.
