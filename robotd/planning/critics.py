@@ -80,7 +80,7 @@ def heading(ctx: CriticContext) -> FloatArray:
 def clearance(ctx: CriticContext) -> FloatArray:
     """Minimum pseudo distance (capped, per the cap); a rollout that collides if held scores minus
     the share of the horizon left at the collision."""
-    c = np.clip(ctx.ev.clearance, 0.0, ctx.dwa.clearance_cap) / ctx.dwa.clearance_cap
+    c = np.minimum(np.maximum(ctx.ev.clearance, 0.0), ctx.dwa.clearance_cap) / ctx.dwa.clearance_cap
     colliding = np.isfinite(ctx.ev.t_collision)
     return np.where(colliding, -(1.0 - ctx.ev.t_collision / ctx.dwa.horizon), c)
 

@@ -146,7 +146,7 @@ def minimize(
     def detect_and_remember(x: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Clamp, evaluate, update the top predator, then marine memory."""
         nonlocal best_x, best_f, prey_old, fit_old
-        x = np.clip(x, lb, ub)
+        x = np.minimum(np.maximum(x, lb), ub)  # np.clip's values (lb <= ub), less dispatch
         f = evaluate(x)
         i = int(np.argmin(f))
         if f[i] < best_f:

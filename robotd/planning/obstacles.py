@@ -196,8 +196,12 @@ def _local_ratios(points: FloatArray, obs: ObstacleSet, times: FloatArray | None
         cos, sin = np.cos(obs.yaw), np.sin(obs.yaw)
         xl = cos * rel[..., 0] + sin * rel[..., 1]
         yl = -sin * rel[..., 0] + cos * rel[..., 1]
-    u = np.clip(xl / obs.semi_axes[:, 0], -_RATIO_CLIP, _RATIO_CLIP)
-    w = np.clip(yl / obs.semi_axes[:, 1], -_RATIO_CLIP, _RATIO_CLIP)
+    # clipped in place (the quotients are fresh arrays): the values of np.clip, no temporaries
+    u = xl / obs.semi_axes[:, 0]
+    w = yl / obs.semi_axes[:, 1]
+    for r in (u, w):
+        np.maximum(r, -_RATIO_CLIP, out=r)
+        np.minimum(r, _RATIO_CLIP, out=r)
     return u, w, cos, sin
 
 

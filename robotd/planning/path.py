@@ -109,10 +109,11 @@ class PathIndex:
         best_seg = np.zeros(len(flat), dtype=np.intp)
         best_u = np.zeros(len(flat))
         # candidate segments: the one ending at the vertex and the one starting there
-        for seg in (np.clip(iv - 1, 0, n - 2), np.clip(iv, 0, n - 2)):
+        # (np.minimum/np.maximum: the same values as np.clip without its Python-level dispatch)
+        for seg in (np.maximum(iv - 1, 0), np.minimum(iv, n - 2)):
             a, ab = self.a[seg], self.ab[seg]
             rx, ry = flat[:, 0] - a[:, 0], flat[:, 1] - a[:, 1]
-            u = np.clip((rx * ab[:, 0] + ry * ab[:, 1]) / self.len2[seg], 0.0, 1.0)
+            u = np.minimum(np.maximum((rx * ab[:, 0] + ry * ab[:, 1]) / self.len2[seg], 0.0), 1.0)
             dx, dy = rx - u * ab[:, 0], ry - u * ab[:, 1]
             d2 = dx * dx + dy * dy
             better = d2 < best_d2
