@@ -9,7 +9,7 @@ from robotd.service.loop_timing import CycleSchedule, LoopStats
 
 def test_slots_stay_on_the_grid_without_drift() -> None:
     s = CycleSchedule(start=100.0, period=0.1, max_lateness=0.5)
-    for k in range(1, 1001):
+    for _k in range(1, 1001):
         # each cycle ends a little late, but never by half a period: no slot is skipped
         assert s.advance(s.due + 0.04) == 0
     assert s.due == pytest.approx(100.0 + 1000 * 0.1, abs=1e-9)
@@ -57,3 +57,43 @@ def test_percentiles_use_a_bounded_window_and_ignore_bad_steps() -> None:
     assert st.step_ms(0) == pytest.approx(90.0)  # only the last 10 are kept
     st.record(slot=10.0, started=10.0, ended=10.001, step_ms=float("nan"))
     assert st.step_ms(0) == pytest.approx(0.0)
+
+
+def test_loop_gc_moves_collections_into_the_slack_and_restores_the_interpreter() -> None:
+    import gc
+    import sys
+
+    from robotd.service.loop_gc import FULL_EVERY, MAX_SKIPS, MIDDLE_EVERY, SWITCH_INTERVAL, LoopGc
+
+    was_enabled, interval = gc.isenabled(), sys.getswitchinterval()
+    lg = LoopGc(min_slack=0.02)
+    lg.start()
+    try:
+        assert not gc.isenabled()  # no automatic collection inside a cycle
+        assert gc.get_freeze_count() > 0  # the start-up heap is frozen
+        assert sys.getswitchinterval() == pytest.approx(SWITCH_INTERVAL)
+        seen: list[int] = []
+
+        def on_gc(phase: str, info: dict) -> None:
+            if phase == "start":
+                seen.append(info["generation"])
+
+        gc.callbacks.append(on_gc)
+        try:
+            for _ in range(FULL_EVERY):
+                lg.after_cycle(slack=0.05)
+            assert seen.count(2) == 1 and seen.count(1) == FULL_EVERY // MIDDLE_EVERY - 1
+            assert lg.collections == FULL_EVERY and lg.skipped == 0
+            seen.clear()
+            for _ in range(MAX_SKIPS):  # a late loop: nothing collected in the cycle ...
+                lg.after_cycle(slack=0.001)
+            assert seen == [] and lg.skipped == MAX_SKIPS
+            lg.after_cycle(slack=0.001)  # ... until MAX_SKIPS in a row: then the owed generation
+            assert seen == [1]
+        finally:
+            gc.callbacks.remove(on_gc)
+    finally:
+        lg.close()
+    assert gc.isenabled() == was_enabled
+    assert gc.get_freeze_count() == 0
+    assert sys.getswitchinterval() == pytest.approx(interval)
