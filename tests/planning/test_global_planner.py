@@ -4,7 +4,7 @@ import pytest
 from robotd.description import RobotParams
 from robotd.planning.clearance_map import build_clearance_map
 from robotd.planning.global_planner import GlobalPlanner
-from robotd.planning.obstacles import ObstacleSet, min_pseudo_distance, pseudo_distance
+from robotd.planning.obstacles import ObstacleSet, min_pseudo_distance
 from robotd.planning.params import GlobalPlannerParams, MPAParams
 
 ROBOT = RobotParams()
