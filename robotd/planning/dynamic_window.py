@@ -128,7 +128,7 @@ def evaluate_rollouts(
     u3 = u[:, None, :] if u.ndim == 2 else u
     steps = max(1, round(dwa.horizon / dwa.rollout_dt))
     poses = rollout(pose, u3, dwa.rollout_dt, steps)
-    times = dwa.rollout_dt * np.arange(1, steps + 1)
+    times = dwa.rollout_dt * np.arange(1, steps + 1, dtype=np.float64)
     offsets = np.asarray(robot.circle_offsets)
     if len(obstacles) == 0:
         h = np.full((u3.shape[0], steps), np.inf)

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from enum import StrEnum
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from robotd.description import RobotParams
 
@@ -280,7 +280,7 @@ def _collision_free(curve: FloatArray, exact: ObstacleSet) -> bool:
 
 
 def _path_cost(
-    curves: FloatArray, cmap: ClearanceMap, prm: GlobalPlannerParams, forgive: FloatArray | None
+    curves: FloatArray, cmap: ClearanceMap, prm: GlobalPlannerParams, forgive: NDArray[np.bool_] | None
 ) -> FloatArray:
     """Fitness of (N, S, 2) sampled curves, (N,)."""
     d = np.diff(curves, axis=1)  # (N, S-1, 2)

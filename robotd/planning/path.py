@@ -144,9 +144,9 @@ def project(points: ArrayLike, path: ArrayLike, s_path: ArrayLike | None = None)
 def point_at(path: ArrayLike, s: ArrayLike, s_path: ArrayLike | None = None) -> FloatArray:
     """Points at arc lengths s (clamped to the path), shape s.shape + (2,)."""
     p = np.asarray(path, dtype=float)
-    s_path = arc_length(p) if s_path is None else np.asarray(s_path, dtype=float)
-    s = np.clip(np.asarray(s, dtype=float), 0.0, s_path[-1])
-    return np.stack([np.interp(s, s_path, p[:, 0]), np.interp(s, s_path, p[:, 1])], axis=-1)
+    s_arc: FloatArray = arc_length(p) if s_path is None else np.asarray(s_path, dtype=float)
+    at = np.clip(np.asarray(s, dtype=float), 0.0, s_arc[-1])
+    return np.stack([np.interp(at, s_arc, p[:, 0]), np.interp(at, s_arc, p[:, 1])], axis=-1)
 
 
 def resample(path: ArrayLike, spacing: float) -> FloatArray:
