@@ -65,8 +65,8 @@ class FloorSegmenter:
     def _learn(self, lab: NDArray[np.uint8]) -> None:
         p = self.params
         h, w = lab.shape[:2]
-        rows = max(1, int(round(h * p.reference_rows)))
-        c_half = max(1, int(round(w * p.reference_columns / 2)))
+        rows = max(1, round(h * p.reference_rows))
+        c_half = max(1, round(w * p.reference_columns / 2))
         ref = lab[h - rows :, w // 2 - c_half : w // 2 + c_half].reshape(-1, 3).astype(np.float64)
         med = np.median(ref, axis=0)
         mad = 1.4826 * np.median(np.abs(ref - med), axis=0)
@@ -95,7 +95,7 @@ class FloorSegmenter:
         not_floor = np.zeros(image_bgr.shape[:2], dtype=bool)
         if first_row >= h:
             return not_floor
-        lab = cv2.cvtColor(image_bgr[first_row:], cv2.COLOR_BGR2Lab)
+        lab = np.asarray(cv2.cvtColor(image_bgr[first_row:], cv2.COLOR_BGR2Lab), dtype=np.uint8)
         if p.mode == "adaptive":
             self._learn(lab)
         L0, a0, b0 = self.model.lab

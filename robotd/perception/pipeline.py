@@ -63,10 +63,14 @@ CircleFitter = Callable[..., tuple[FloatArray, FloatArray]]
 class CameraDetectionLike(Protocol):
     """What the pipeline reads from robotd.perception.camera_obstacles.CameraDetection."""
 
-    points: FloatArray
-    visible: FloatArray
-    camera_xy: FloatArray
-    reason: str
+    @property
+    def points(self) -> FloatArray: ...
+    @property
+    def visible(self) -> FloatArray: ...
+    @property
+    def camera_xy(self) -> FloatArray: ...
+    @property
+    def reason(self) -> str: ...
 
 
 class PerceptionParams(BaseModel):

@@ -40,7 +40,7 @@ class UltrasonicArray:
     max_range: FloatArray
 
     @staticmethod
-    def from_configs(sensors: Sequence[UltrasonicMount]) -> "UltrasonicArray":
+    def from_configs(sensors: Sequence[UltrasonicMount]) -> UltrasonicArray:
         """Raises ValueError for a non-finite mount, cone or range (a NaN mount would silently
         blind the sensor: every comparison with it is False)."""
         for s in sensors:

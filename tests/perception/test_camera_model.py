@@ -61,12 +61,12 @@ def test_pitch_and_horizon():
 
 def test_yaw_mount_and_robot_pose():
     cam = level_camera(yaw_deg=90.0, x=0.3)
-    uv, inside = cam.project(np.array([[0.3, 2.0, 0.5]]))  # 2 m to the left of the camera
+    uv, _inside = cam.project(np.array([[0.3, 2.0, 0.5]]))  # 2 m to the left of the camera
     np.testing.assert_allclose(uv[0], [159.5, 119.5], atol=1e-9)
     # robot at (1, 2) facing +y: the camera (yaw 0 on the mount) looks along world +y
     cam = level_camera(x=0.3)
     pose = np.array([1.0, 2.0, math.pi / 2])
-    uv, inside = cam.project(np.array([[1.0, 2.0 + 0.3 + 2.0, 0.5], [1.0 + 1.0, 2.3 + 2.0, 0.5]]), pose)  # +x is to its right
+    uv, _inside = cam.project(np.array([[1.0, 2.0 + 0.3 + 2.0, 0.5], [1.0 + 1.0, 2.3 + 2.0, 0.5]]), pose)  # +x is to its right
     np.testing.assert_allclose(uv, [[159.5, 119.5], [159.5 + cam.fx / 2, 119.5]], atol=1e-9)
 
 

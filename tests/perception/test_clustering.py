@@ -47,7 +47,7 @@ def test_l_shaped_cluster_is_split_into_several_circles():
 
 def test_small_cluster_stays_one_circle():
     pts = ring((0.0, 0.0), 0.2, n=12)
-    centres, radii = fit_circles(pts, cluster_distance=0.3, max_circle_radius=0.5)
+    _centres, radii = fit_circles(pts, cluster_distance=0.3, max_circle_radius=0.5)
     assert len(radii) == 1 and radii[0] == pytest.approx(0.2, abs=1e-3)
 
 
@@ -69,7 +69,7 @@ def test_arc_fit_puts_the_centre_behind_the_visible_side():
     centre, r = np.array([2.0, 0.0]), 0.4
     # the side facing the viewpoint: angles around pi (the near side), with 5 mm noise
     arc = ring(centre, r, n=30, a0=math.pi - 1.2, a1=math.pi + 1.2, noise=0.005, seed=3)
-    c_mec, r_mec = fit_circles(arc, cluster_distance=0.2, max_circle_radius=1.0)
+    c_mec, _r_mec = fit_circles(arc, cluster_distance=0.2, max_circle_radius=1.0)
     c_arc, r_arc = fit_circles(arc, cluster_distance=0.2, max_circle_radius=1.0, viewpoint=viewpoint)
     err_mec = np.linalg.norm(c_mec[0] - centre)
     err_arc = np.linalg.norm(c_arc[0] - centre)
@@ -78,7 +78,7 @@ def test_arc_fit_puts_the_centre_behind_the_visible_side():
     assert r - 0.02 < r_arc[0] < r + 0.06  # covers every point: never much smaller
     assert covered(arc, c_arc, r_arc)
     # the free least-squares circle alone (no wedge model) finds it as well on this clean arc
-    c_free, r_free = fit_circles(arc, cluster_distance=0.2, max_circle_radius=1.0, viewpoint=viewpoint,
+    c_free, _r_free = fit_circles(arc, cluster_distance=0.2, max_circle_radius=1.0, viewpoint=viewpoint,
                                  arc_fit=ArcFitParams(wedge=False))
     assert np.linalg.norm(c_free[0] - centre) < 0.03
 

@@ -39,11 +39,11 @@ def run_cycles(world: World, n: int, wheels: tuple[float, float] = (0.0, 0.0)) -
 
 def test_static_hall_obstacles_cover_what_the_beams_hit() -> None:
     world = World(parse_scenario(SCENARIO))
-    pp, outs = run_cycles(world, 5)
+    _pp, outs = run_cycles(world, 5)
     out = outs[-1]
     assert len(out) >= 3  # the circle ahead and both side walls
     assert np.all(out.velocity == 0.0)
-    discs = shapely.union_all([shapely.Point(c).buffer(r) for c, r in zip(out.center, out.semi_axes[:, 0])])
+    discs = shapely.union_all([shapely.Point(c).buffer(r) for c, r in zip(out.center, out.semi_axes[:, 0], strict=False)])
     # the true surface points the beams hit (the circle's face, both walls beside the robot) lie
     # within the safety margin the planner adds to every obstacle
     margin = RobotParams().safety_margin
@@ -56,7 +56,7 @@ def test_static_hall_obstacles_cover_what_the_beams_hit() -> None:
 
 def test_driving_towards_the_obstacle_keeps_it_static_and_ahead() -> None:
     world = World(parse_scenario(SCENARIO))
-    pp, outs = run_cycles(world, 30, wheels=(0.3, 0.3))
+    _pp, outs = run_cycles(world, 30, wheels=(0.3, 0.3))
     out = outs[-1]
     ahead = out.center[:, 0] > world.robot_pose[0] + 0.375
     assert ahead.any()

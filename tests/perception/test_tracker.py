@@ -80,7 +80,7 @@ def test_static_obstacles_come_out_with_zero_velocity() -> None:
         rng = np.random.default_rng(seed)
         tr = ObstacleTracker()
         for k in range(300):
-            out = tr.update(k * DT, [[3.0, 1.0] + rng.normal(0, 0.05, 2)], [0.3], everywhere)
+            out = tr.update(k * DT, [np.array([3.0, 1.0]) + rng.normal(0, 0.05, 2)], [0.3], everywhere)
             if len(out):
                 cycles += 1
                 nonzero += int(np.any(out.velocity != 0.0))
