@@ -6,13 +6,17 @@ speeds u = (v_L, v_R):
 
     minimise   |u - (u_ref + w_escape u_esc)|²
     subject to wheel speed and acceleration limits, v >= v_min,
-               ∇D_jk(p_j)ᵀ (ṗ_j(u) - v_k) >= -γ max(D_jk(p_j), 0)   for the nearest (point, obstacle) pairs
+               ∇G_jk(p_j)ᵀ (ṗ_j(u) - v_k) >= -γ max(G_jk(p_j), 0)   for the nearest (point, obstacle) pairs
 
 where p_j are the centres of the body's covering circles, ṗ_j(u) = L_j(θ) M u with
 L_j = [[cos θ, -x_j sin θ], [sin θ, x_j cos θ]] and M the wheel Jacobian, v_k the obstacle's
 velocity, and u_esc the wheel speeds that move the point nearest to an obstacle along ∇H at the
-speed ξ(H) of eq 15. Because every D is convex in the point, D(p + ṗΔt) >= D(p) + Δt ∇D·ṗ >=
-(1 - γΔt) D(p): with γΔt < 1 a one-step (Euler) prediction never takes a positive D below zero.
+speed ξ(H) of eq 15. G = (D + 1)^(1/q) - 1 with q = 2 min(m, n) is the obstacle's gauge: zero where
+D is, |p - c| / R - 1 for a circle, and, unlike D (the 2m-th power of a distance-like ratio, which
+for a wall with m = 10 allowed an approach at a twentieth of the rate a metre away), of one order
+in the distance for every shape. G is convex (a q-norm of convex terms), so G(p + ṗΔt) >=
+G(p) + Δt ∇G·ṗ >= (1 - γΔt) G(p): with γΔt < 1 a one-step (Euler) prediction never takes a
+positive G (and so D) below zero. Each constraint row is scaled to unit norm.
 
 Eq 15 is implemented as printed: ξ(d) = v_esc / (1 + exp(-a (d - d0))) for d <= d0, else 0 (it is
 at most v_esc / 2 and shrinks as d falls; the constraint, not ξ, is what keeps the robot out).
@@ -143,12 +147,28 @@ class SafetyFilter:
             L[:, 0, 0], L[:, 1, 0] = c, s
             L[:, 0, 1], L[:, 1, 1] = -self.offsets * s, self.offsets * c
             LM = L @ self.m_wheel
-            flat = np.argsort(d, axis=None)[: prm.max_constraints]
+            # the barrier is the gauge G = F^(1/q) - 1 = (D + 1)^(1/q) - 1, q = 2 min(m, n): zero on
+            # the surface like D, convex (a q-norm of convex terms), and distance-like (a circle's
+            # is |p - c| / R - 1); D itself grows as the 2m-th power, so a constraint on D lets a
+            # steep superquadric (a wall, m = 10) be approached at 1/20 of the rate at a metre
+            q = 2.0 * np.min(obstacles.exponents, axis=1)  # (K,)
+            f = np.maximum(d + 1.0, 1e-12)
+            gauge = f ** (1.0 / q) - 1.0  # (B, K)
+            flat = np.argsort(gauge, axis=None)[: prm.max_constraints]
             j, k = np.unravel_index(flat, d.shape)
-            rows = np.einsum("ni,nij->nj", g[j, k], LM[j])
-            # inside the margin already (D < 0): only forbid going deeper, so that standing still
+            dgauge = g[j, k] * (f[j, k] ** (1.0 / q[k] - 1.0) / q[k])[:, None]  # ∇G (n, 2)
+            rows = np.einsum("ni,nij->nj", dgauge, LM[j])
+            # inside the margin already (G < 0): only forbid going deeper, so that standing still
             # stays feasible and the robot can work its way out
-            rhs = -prm.gamma * np.maximum(d[j, k], 0.0) + np.einsum("ni,ni->n", g[j, k], obstacles.velocity[k])
+            rhs = -prm.gamma * np.maximum(gauge[j, k], 0.0) + np.einsum("ni,ni->n", dgauge, obstacles.velocity[k])
+            # each row scaled to unit norm (the same half-plane), which keeps OSQP's data of one
+            # size; rows that overflow belong to points far outside a steep shape: unconstrained
+            with np.errstate(invalid="ignore", over="ignore"):
+                norm = np.hypot(rows[:, 0], rows[:, 1])
+                valid = np.isfinite(norm) & (norm > 0.0) & np.isfinite(rhs)
+                scale = np.where(valid, 1.0 / np.where(valid, norm, 1.0), 0.0)
+                rows = np.where(valid[:, None], rows * scale[:, None], 0.0)
+                rhs = np.where(valid, rhs * scale, -np.inf)
             n_active = len(flat)
             A[3 : 3 + n_active] = rows
             lo[3 : 3 + n_active] = rhs

@@ -51,12 +51,24 @@ def test_slows_down_towards_a_close_obstacle():
     res = make_filter().filter([0, 0, 0], [0.5, 0.5], [0.25, 0.25], obs)
     assert res.status == "modified"
     v, _ = wheels_to_twist(res.u, ROBOT.half_track)
-    # front point at 0.25, obstacle centre 0.95, R = 0.3 + inflation: ∇D·ṗ = -2 (0.7/R²) v >= -γ D
+    # front point at 0.25, obstacle centre 0.95, R = 0.3 + inflation: the gauge G = 0.7 / R - 1,
+    # ∇G·ṗ = -v / R >= -γ G
     r = 0.3 + ROBOT.inflation
-    d = (0.7 / r) ** 2 - 1
-    assert v == pytest.approx(2.0 * d / (2 * 0.7 / r**2), abs=1e-4)
+    g = 0.7 / r - 1
+    assert v == pytest.approx(2.0 * g * r, abs=1e-4)
     # from 0.45 m/s the deceleration limit cannot get there in one period: brake
     assert make_filter().filter([0, 0, 0], [0.5, 0.5], [0.45, 0.45], obs).status == "braking"
+
+
+def test_a_steep_wall_half_a_metre_ahead_does_not_slow_the_robot():
+    # a wall (m = n = 10, as the maze's) whose inflated face is 0.5 m ahead of the front circle:
+    # D = F - 1 there is ~1e6 with a gradient ~1e7, and a constraint on D itself held the robot
+    # below 0.1 m/s; the gauge's constraint allows γ x 0.5 m/s of approach
+    half = float(ObstacleSet.superquadrics([[0.0, 0.0]], [[0.15, 3.0]], [[10.0, 10.0]], 0.0).inflated(ROBOT.inflation).semi_axes[0, 0])
+    x = float(np.max(ROBOT.circle_offsets)) + 0.5 + half
+    wall = ObstacleSet.superquadrics([[x, 0.0]], [[0.15, 3.0]], [[10.0, 10.0]], 0.0).inflated(ROBOT.inflation)
+    res = make_filter().filter([0, 0, 0], [0.35, 0.35], [0.25, 0.25], wall)
+    assert res.status == "passed" and res.u == pytest.approx([0.35, 0.35], abs=1e-4)
 
 
 @pytest.mark.parametrize("bad", [np.nan, np.inf])
