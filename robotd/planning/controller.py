@@ -28,6 +28,7 @@ from .types import Command, Diagnostics, Goal, Observation
 from .variants import variant as planner_variant
 
 _PATH_SPACING = 0.1  # m, vertex spacing of the tracked path
+_STALL_SPEED = 0.02  # m/s: a robot standing and choosing to stand, short of its goal, has stalled
 
 
 class Controller:
@@ -110,12 +111,8 @@ class Controller:
             heading_error = self._path_heading_error(pose)
             if abs(v_c) < 0.15 and abs(heading_error) > p.align_threshold:
                 self._aligning = True
-            if self._aligning and abs(heading_error) > p.align_done:
-                omega = self._turn_rate(heading_error, w_c)
-                if self.local_planner.admissible(pose, 0.0, omega, obs.obstacles):
-                    u_ref = twist_to_wheels(0.0, omega, p.robot.half_track)
-                    diag.reason = "turning onto the path"
-                    return self._finish(self._filtered(pose, u_ref, obs.obstacles, diag), t0, "navigating", diag)
+            if self._aligning and self._start_turn(pose, w_c, obs.obstacles, diag, heading_error):
+                return self._finish(self._filtered(pose, diag.extra.pop("_turn"), obs.obstacles, diag), t0, "navigating", diag)
             self._aligning = False
 
         local = self.local_planner.plan(pose, v_c, w_c, obs.obstacles, target, self.prev_twist, self.rng)
@@ -123,6 +120,17 @@ class Controller:
         diag.local_trajectory = local.trajectory
         diag.extra["refined"] = local.refined
         diag.extra["critics"] = local.critics
+        if (
+            self.spec.global_path
+            and not local.evasive
+            and abs(local.v) < _STALL_SPEED
+            and abs(v_c) < _STALL_SPEED
+            and self._start_turn(pose, w_c, obs.obstacles, diag, self._path_heading_error(pose, p.local.lookahead))
+        ):
+            # stalled: the window of a standing robot (v <= accel x period) holds no move whose
+            # rollout follows a bending path as closely as standing on it does (a local minimum at
+            # the tip of a wall): face the carrot one look-ahead along the path instead
+            return self._finish(self._filtered(pose, diag.extra.pop("_turn"), obs.obstacles, diag), t0, "navigating", diag)
         omega = local.omega
         if self.spec.track and not local.evasive:
             omega = self._track(pose, local.v, local.omega, w_c)
@@ -199,10 +207,25 @@ class Controller:
         omega = float(np.clip(2.0 * err, -limit, limit))
         return float(np.clip(omega, w_c - dw, w_c + dw))
 
-    def _path_heading_error(self, pose: FloatArray) -> float:
-        """Path tangent a little ahead of the robot's progress minus the robot's yaw [rad]."""
-        ahead = pathlib.point_at(self._path, [self.s_robot, self.s_robot + 0.4], self._s_path)
-        d = ahead[1] - ahead[0]
+    def _start_turn(self, pose: FloatArray, w_c: float, obstacles: ObstacleSet, diag: Diagnostics, err: float) -> bool:
+        """Turn in place towards a heading error err [rad] if it exceeds align_done and turning
+        passes the admissibility test; the wheel speeds go to diag.extra["_turn"]."""
+        p = self.params
+        if abs(err) <= p.align_done:
+            return False
+        omega = self._turn_rate(err, w_c)
+        if not self.local_planner.admissible(pose, 0.0, omega, obstacles):
+            return False
+        self._aligning = True
+        diag.reason = "turning onto the path"
+        diag.extra["_turn"] = twist_to_wheels(0.0, omega, p.robot.half_track)
+        return True
+
+    def _path_heading_error(self, pose: FloatArray, ahead: float = 0.4) -> float:
+        """Direction from the robot's progress point to the path point `ahead` [m] further on,
+        minus the robot's yaw [rad] (0.4 m: the path's tangent)."""
+        pts = pathlib.point_at(self._path, [self.s_robot, self.s_robot + ahead], self._s_path)
+        d = pts[1] - pts[0]
         if np.hypot(*d) < 1e-6:
             return 0.0
         return float(wrap_angle(math.atan2(d[1], d[0]) - pose[2]))

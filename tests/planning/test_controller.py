@@ -182,3 +182,23 @@ def test_tracking_term_turns_back_towards_the_path():
     dw = ctl.params.robot.alpha_max * ctl.params.dwa.window_time
     assert right == pytest.approx(min(k, dw), abs=1e-2)  # saturated, and inside the window
     assert ctl._track(np.array([3.0, 3.0 + 3 * width, 0.0]), 0.4, 0.1, 0.0) == 0.1  # far off: the planner's call
+
+
+def test_a_standing_robot_at_a_bend_turns_onto_the_path_instead_of_waiting():
+    """The spiral's first corner: standing at the tip of a wall, facing it, the path bending round
+    the tip. No move of the standing robot's window follows the bend as closely as standing on the
+    path does, so the planner's best is to stand; the controller turns towards the path instead."""
+    from robotd.planning.global_planner import GlobalPlan
+
+    walls = ObstacleSet.superquadrics([[3.0, 15.0], [15.0, -1.0]], [[0.15, 12.15], [30.0, 1.0]], [[10, 10], [10, 10]], [0.0, 0.0])
+    path = np.array([[1.97, 1.66], [3.4, 2.13], [3.61, 2.29], [3.65, 2.89], [3.8, 8.0]])
+    goal = Goal(3.8, 8.0)
+    pose = np.array([2.372, 1.796, 0.823])
+    ctl = Controller(ControllerParams())
+    ctl._set_goal(goal)
+    length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+    assert ctl._adopt(GlobalPlan(path, path, length, True, length, 1.0), pose)
+    ctl._last_request_t = 0.0  # the plan is fresh: no re-plan in this step
+    cmd = ctl.step(Observation(0.1, pose, np.zeros(2), walls, goal))
+    assert cmd.diagnostics.reason == "turning onto the path"
+    assert cmd.omega < -0.05  # towards the path's heading (about 0.3 rad, the robot faces 0.82)
