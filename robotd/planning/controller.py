@@ -189,7 +189,7 @@ class Controller:
         k, width = p.local.track_gain, p.local.track_saturation
         if k <= 0 or len(self._path) < 2 or v <= 0.05:
             return omega
-        proj = self._index.project(pose[:2])
+        proj = self._near_index().project(pose[:2])
         if float(proj.distance) > 2 * width:
             return omega  # far off (avoiding something): leave it to the planner
         a = pathlib.point_at(self._path, float(proj.s), self._s_path)
@@ -286,7 +286,7 @@ class Controller:
         if self._plan_invalid or not self._remaining_path_free(static):
             self._plan_invalid = True
             return "obstacles block the path"
-        proj = self._index.project(pose[:2])
+        proj = self._near_index().project(pose[:2])
         if float(proj.distance) > gp.replan_deviation:
             return "robot strayed from the path"
         if t - self._last_request_t >= gp.replan_period:
@@ -343,6 +343,12 @@ class Controller:
             and not still_usable
         ):
             self.unreachable_reason = f"{reason} ({self.failures} attempts in {failing_for:.0f} s)"
+
+    def _near_index(self) -> pathlib.PathIndex:
+        """The followed path from 1 m behind to 2 m ahead of the robot's progress (the part a
+        projection of the robot's position can land on; the whole path costs one distance per vertex)."""
+        i0, i1 = np.searchsorted(self._s_path, [self.s_robot - 1.0, self.s_robot + 2.0], side="left")
+        return self._index.window(int(i0), int(i1) + 1)
 
     # ------------------------------------------------------------------ local targets
     def _path_target(self, pose: FloatArray, dist_goal: float) -> PathTarget:
