@@ -213,13 +213,28 @@ class Controller:
         p = self.params
         if abs(err) <= p.align_done:
             return False
-        omega = self._turn_rate(err, w_c)
-        if not self.local_planner.admissible(pose, 0.0, omega, obstacles):
-            return False
-        self._aligning = True
-        diag.reason = "turning onto the path"
-        diag.extra["_turn"] = twist_to_wheels(0.0, omega, p.robot.half_track)
-        return True
+        # the short way first; the long way round when the short one is not admissible or the
+        # safety filter would stop it (a body circle already inside a margin may not go deeper)
+        for e in (err, err - math.copysign(2.0 * math.pi, err)):
+            omega = self._turn_rate(e, w_c)
+            if abs(omega) < 1e-6 or not self.local_planner.admissible(pose, 0.0, omega, obstacles):
+                continue
+            u = twist_to_wheels(0.0, omega, p.robot.half_track)
+            if p.safety.enabled and not self._turn_passes(pose, u, omega, obstacles):
+                continue
+            self._aligning = True
+            diag.reason = "turning onto the path"
+            diag.extra["_turn"] = u
+            return True
+        return False
+
+    def _turn_passes(self, pose: FloatArray, u: FloatArray, omega: float, obstacles: ObstacleSet) -> bool:
+        """Whether the safety filter keeps at least half of a turn in place's yaw rate."""
+        p = self.params
+        reach = p.robot.circumscribed_radius + p.robot.v_max * 1.0 + 1.0
+        res = self.safety.filter(pose, u, self.u_prev, near(obstacles, pose, reach).inflated(p.robot.inflation))
+        w = float(wheels_to_twist(res.u, p.robot.half_track)[1])
+        return res.status != "braking" and w * omega >= 0.5 * omega * omega
 
     def _path_heading_error(self, pose: FloatArray, ahead: float = 0.4) -> float:
         """Direction from the robot's progress point to the path point `ahead` [m] further on,

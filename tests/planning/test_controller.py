@@ -202,3 +202,25 @@ def test_a_standing_robot_at_a_bend_turns_onto_the_path_instead_of_waiting():
     cmd = ctl.step(Observation(0.1, pose, np.zeros(2), walls, goal))
     assert cmd.diagnostics.reason == "turning onto the path"
     assert cmd.omega < -0.05  # towards the path's heading (about 0.3 rad, the robot faces 0.82)
+
+
+def test_a_turn_in_place_the_safety_filter_would_stop_goes_the_long_way_round():
+    """A standing robot whose rear circle is already inside the margin of something on its right:
+    turning left (the short way to the path) swings that circle deeper, which the safety filter
+    refuses; the turn goes right, the long way round, instead of being held at zero."""
+    from robotd.planning.types import Diagnostics
+
+    ctl = Controller(ControllerParams())
+    robot = ctl.params.robot
+    rear = float(np.min(robot.circle_offsets))
+    r = 0.1
+    reach = r + robot.inflation
+    obstacle = ObstacleSet.circles([[rear, -0.9 * reach]], r)  # rear circle 10 % inside the margin
+    pose = np.array([0.0, 0.0, 0.0])
+    diag = Diagnostics()
+    assert ctl._start_turn(pose, 0.0, obstacle, diag, 0.8)
+    _, w = wheels_to_twist(diag.extra["_turn"], robot.half_track)
+    assert w < 0.0  # clockwise: the rear circle moves up, out of the margin
+    free = Diagnostics()
+    assert ctl._start_turn(pose, 0.0, ObstacleSet.empty(), free, 0.8)
+    assert wheels_to_twist(free.extra["_turn"], robot.half_track)[1] > 0.0  # nothing in the way: the short way
