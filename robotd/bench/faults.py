@@ -60,6 +60,18 @@ goal = { x = 38.0, y = 3.0, tolerance = 0.3 }
 time_limit = 300.0
 """
 
+# The corridor with a box ahead, 0.9 m left of the path: inside front_left's cone (and the
+# camera's view) from 4 m to about 1.5 m before the robot passes it. In the empty corridor the
+# front cones never see anything (the far wall is 36 m ahead) and the side cones are outside the
+# camera's view, so a sensor stuck at "nothing in range" there says what the truth says; the box
+# gives the stuck sensor something to miss.
+BOX_AHEAD = """
+[[obstacles]]
+shape = "circle"
+center = [6.5, 3.9]
+radius = 0.3
+"""
+
 ESTOP_CMD = 0x02  # ODrive CAN Simple Estop
 SAMPLE_PERIOD = 0.005  # s, twin sampling
 MOVING = 0.2  # m/s rim speed: the robot drives
@@ -311,6 +323,7 @@ class FaultCase:
     quick: bool = False
     hold: float = 4.0  # s watched after the fault
     sections: dict[str, Any] = field(default_factory=dict)
+    extra_world: str = ""  # TOML appended to the corridor scenario (obstacles)
     note: str = ""
 
 
@@ -383,8 +396,10 @@ def cases() -> list[FaultCase]:
                   note="garbage bursts before half the frames of every ultrasonic sensor"),
         FaultCase("bad_checksums", checksum, checksum_off, STALE, StopKind.CAP, ULTRASONIC_CAP, depends_on="sensors",
                   note="a wrong SUM byte in half the frames of every ultrasonic sensor"),
-        FaultCase("ultrasonic_stuck_far", far, far_off, STALE, StopKind.CAP, ULTRASONIC_CAP, depends_on="sensors",
-                  note="every sensor repeats 5000 mm while the robot drives"),
+        FaultCase("ultrasonic_stuck_far", far, far_off, STALE, StopKind.CAP, ULTRASONIC_CAP, camera=True,
+                  depends_on="sensors", extra_world=BOX_AHEAD,
+                  note="every sensor repeats 5000 mm ('nothing in range') while the robot drives towards a box"
+                  " in front_left's cone"),
         FaultCase("ultrasonic_stuck_near", near, near_off, STALE, StopKind.CAP, ULTRASONIC_CAP, depends_on="sensors",
                   note="front_left repeats 600 mm while the robot drives (an obstacle that never comes closer)"),
         FaultCase("camera_frozen", frozen, frozen_off, STALE, StopKind.CAP, CAMERA_CAP, camera=True,
@@ -412,8 +427,8 @@ def cases() -> list[FaultCase]:
 def run_case(case: FaultCase, workdir: Path) -> Record:
     """Run one case on a fresh daemon (fresh state directory); never raises for a failed case."""
     state_dir = workdir / f"state-{case.name}"
-    scenario = workdir / "corridor.toml"
-    scenario.write_text(CORRIDOR)
+    scenario = workdir / f"corridor-{case.name}.toml"
+    scenario.write_text(CORRIDOR + case.extra_world)
     sections: dict[str, Any] = {**case.sections}
     if case.camera:
         sections["camera"] = {"enabled": True}

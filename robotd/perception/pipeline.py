@@ -52,6 +52,7 @@ from .ultrasonic import (
     beam_free_by_sensor,
     beam_points,
     camera_disagreement,
+    centres_in_cones,
 )
 
 FloatArray = NDArray[np.float64]
@@ -113,6 +114,14 @@ class PerceptionParams(BaseModel):
     camera_disagree_tolerance: float = Field(
         0.3, ge=0, le=4, description="a camera point this much closer than a sensor's answer is a miss [m]"
     )
+    track_disagree_cycles: int = Field(
+        5, ge=1, le=100, description="cycles in a row in which a sensor answered farther than a still obstacle the "
+        "camera located in its cone (its track, moved by odometry into the sensor's frame) before it is doubted",
+    )
+    track_located_max_age: float = Field(
+        3.0, gt=0, le=30, description="a track counts as located for that check this long after the camera last "
+        "placed it [s] (the camera does not see the floor right in front of the robot)",
+    )
     range_rate_samples: int = Field(
         5, ge=2, le=50, description="echoes of one sensor in a row for a range-rate (velocity) estimate"
     )
@@ -163,7 +172,9 @@ class PerceptionPipeline:
         self.stats: Counter[str] = Counter()
         self.last: PerceptionFrame | None = None
         self.doubts: dict[str, str] = {}
-        self._disagree = np.zeros(len(self.array), dtype=np.int64)
+        self._disagree = np.zeros(len(self.array), dtype=np.int64)  # camera cycles in a row with a miss
+        self._track_disagree = np.zeros(len(self.array), dtype=np.int64)  # cycles in a row with a missed track
+        self._track_miss_at = np.full(len(self.array), np.inf)
         self._echo_hist: list[list[tuple[float, float, float, float]]] = [[] for _ in range(len(self.array))]
 
     def reset(self) -> None:
@@ -220,13 +231,15 @@ class PerceptionPipeline:
         radii = np.concatenate([cam_radii, us_radii])
         hints = self._hints(self._range_rates(t, ranges, pose_arr), ranges, pose_arr, centres, radii)
         observe_velocity = np.zeros(radii.shape[0], dtype=bool)
+        located = np.zeros(radii.shape[0], dtype=bool)
+        located[: cam_radii.shape[0]] = True  # a camera circle places the obstacle; an arc only bounds it
         if cam is not None:
             whole, owner = self._whole_clusters(cam, cam_centres)
             observe_velocity[: cam_radii.shape[0]] = whole
             hints[: cam_radii.shape[0]] = _share_within(hints[: cam_radii.shape[0]], owner)
-            self._cross_check(ranges, pose_arr, cam)
         visible = self._visibility(ranges, pose_arr, camera_visible if cam is not None else None)
-        obstacles = self.tracker.update(t, centres, radii, visible, observe_velocity, hints)
+        obstacles = self.tracker.update(t, centres, radii, visible, observe_velocity, hints, located)
+        self._cross_check(ranges, pose_arr, cam)
         self._record(t, ranges, us_points, dropped, cam, centres, radii, observe_velocity, obstacles, start, notes)
         return obstacles
 
@@ -365,18 +378,46 @@ class PerceptionPipeline:
         hints[has] = np.column_stack([r * np.cos(yaw), r * np.sin(yaw)])
         return hints
 
-    def _cross_check(self, ranges: FloatArray, pose: FloatArray, cam: FloatArray) -> None:
-        """Per sensor: did it miss, this camera cycle, an obstacle the camera located in its cone?
-        After camera_disagree_cycles in a row the sensor is in `doubts`."""
+    def _cross_check(self, ranges: FloatArray, pose: FloatArray, cam: FloatArray | None) -> None:
+        """Per sensor: does its answer contradict what the camera located in its cone? Two kinds
+        of evidence, each with its own count of cycles in a row: the camera's floor points this
+        camera cycle (`camera_disagreement`), and still tracks the camera placed recently whose
+        centre lies in the cone closer than the answer (`centres_in_cones`; the track's place in
+        the world and the robot's odometry pose give the range the sensor should report, also
+        where the camera no longer sees, right in front of the robot). A nan answer (no
+        information, e.g. the "nothing in range" of a sensor already doubted) neither confirms
+        nor clears while there is something to miss; an answer that agrees, or nothing to miss,
+        clears. Sensors with a count at its limit are in `doubts`."""
         p = self.params
-        missed = camera_disagreement(self.array, ranges, pose, cam, p.camera_disagree_tolerance)
-        self._disagree = np.where(missed, self._disagree + 1, 0)
-        self.stats["camera_disagreements"] += int(missed.sum())
+        tol = p.camera_disagree_tolerance
+        unknown = np.isnan(ranges)
+        if cam is not None:
+            missed = camera_disagreement(self.array, ranges, pose, cam, tol)
+            could_miss = camera_disagreement(self.array, np.where(unknown, np.inf, ranges), pose, cam, tol)
+            hold = unknown & could_miss
+            self._disagree = np.where(missed, self._disagree + 1, np.where(hold, self._disagree, 0))
+            self.stats["camera_disagreements"] += int(missed.sum())
+        centres, _ = self.tracker.located_tracks(p.track_located_max_age)
+        at = centres_in_cones(self.array, ranges, pose, centres, tol)
+        track_missed = np.isfinite(at) & ~unknown
+        hold = unknown & np.isfinite(at)
+        self._track_disagree = np.where(track_missed, self._track_disagree + 1,
+                                        np.where(hold, self._track_disagree, 0))
+        self._track_miss_at = np.where(np.isfinite(at), at, self._track_miss_at)
+        self.stats["track_disagreements"] += int(track_missed.sum())
         doubts: dict[str, str] = {}
-        for i in np.flatnonzero(self._disagree >= p.camera_disagree_cycles):
-            name = self.array.names[i]
-            answer = "nothing in range" if np.isposinf(ranges[i]) else f"{ranges[i]:.2f} m"
-            doubts[name] = f"answered {answer} for {int(self._disagree[i])} camera cycles while the camera saw an obstacle closer in its cone"
+        for i in range(len(self.array)):
+            reasons = []
+            answer = "nothing in range" if np.isposinf(ranges[i]) else (
+                "no information" if unknown[i] else f"{ranges[i]:.2f} m")
+            if self._disagree[i] >= p.camera_disagree_cycles:
+                reasons.append(f"answered {answer} for {int(self._disagree[i])} camera cycles while the camera saw an"
+                               " obstacle closer in its cone")
+            if self._track_disagree[i] >= p.track_disagree_cycles:
+                reasons.append(f"answered {answer} for {int(self._track_disagree[i])} cycles while a still obstacle"
+                               f" the camera located lies in its cone {self._track_miss_at[i]:.2f} m away (odometry)")
+            if reasons:
+                doubts[self.array.names[i]] = "; ".join(reasons)
         self.doubts = doubts
 
     def _visibility(

@@ -124,6 +124,7 @@ class ObstacleTracker:
         self._confirmed = np.zeros(n, dtype=bool)
         self._hint = np.full((n, 2), np.nan)
         self._hint_t = np.full(n, -np.inf)
+        self._located_t = np.full(n, -np.inf)
 
     def reset(self) -> None:
         """Forget every track (e.g. after the robot was relocalised)."""
@@ -142,6 +143,7 @@ class ObstacleTracker:
         visible: Visibility | None = None,
         observe_velocity: ArrayLike | None = None,
         velocity_hint: ArrayLike | None = None,
+        located: ArrayLike | None = None,
     ) -> ObstacleSet:
         """Advance to time t [s] with this cycle's detections and return `obstacles()`.
 
@@ -149,8 +151,9 @@ class ObstacleTracker:
         see this cycle (None: nowhere, so nothing is forgotten except by age); observe_velocity
         (K,) bool, default all True; velocity_hint (K, 2) [m/s], nan rows for none: a velocity
         measured otherwise (e.g. an ultrasonic range rate along its beam), reported for a track
-        whose filtered velocity is not significant, for `hint_max_age` after its last hint. Bad
-        rows (non-finite, negative radius) are dropped and counted in `stats`; a bad or
+        whose filtered velocity is not significant, for `hint_max_age` after its last hint;
+        located (K,) bool, default all False: the detection places the obstacle itself (a camera
+        cluster), not just somewhere on an ultrasonic arc (see `located_tracks`). Bad rows (non-finite, negative radius) are dropped and counted in `stats`; a bad or
         backwards time is counted and treated as no elapsed time.
         """
         if not np.isfinite(t):
@@ -166,7 +169,8 @@ class ObstacleTracker:
         except (TypeError, ValueError):
             k = 0
         hint = self._hints(velocity_hint, k)
-        c, r, obs_vel, hint = self._clean(centres, radii, observe_velocity, hint)
+        loc = self._located(located, k)
+        c, r, obs_vel, hint, loc = self._clean(centres, radii, observe_velocity, hint, loc)
         self.stats["cycles"] += 1
         self.stats["detections"] += len(r)
 
@@ -181,6 +185,7 @@ class ObstacleTracker:
             has = np.isfinite(h).all(axis=1)
             self._hint[rows[has]] = h[has]
             self._hint_t[rows[has]] = t
+            self._located_t[rows[loc[det_for_track[matched]]]] = t
         unmatched = np.flatnonzero(~matched)
         if unmatched.size and visible is not None:
             seen = np.asarray(visible(self._pos[unmatched]), dtype=bool).reshape(-1)
@@ -189,8 +194,21 @@ class ObstacleTracker:
             else:
                 self.stats["bad_visibility"] += 1
         self._forget(t)
-        self._spawn(c[track_for_det < 0], r[track_for_det < 0], t, hint[track_for_det < 0])
+        new = track_for_det < 0
+        self._spawn(c[new], r[new], t, hint[new], loc[new])
         return self.obstacles()
+
+    def _located(self, located: ArrayLike | None, k: int) -> BoolArray:
+        if located is None:
+            return np.zeros(k, dtype=bool)
+        try:
+            loc = np.asarray(located, dtype=bool).reshape(-1)
+        except (TypeError, ValueError):
+            loc = np.zeros(0, dtype=bool)
+        if loc.shape[0] != k:
+            self.stats["bad_located"] += 1
+            return np.zeros(k, dtype=bool)
+        return loc
 
     def _hints(self, velocity_hint: ArrayLike | None, k: int) -> FloatArray:
         if velocity_hint is None:
@@ -205,8 +223,9 @@ class ObstacleTracker:
         return h
 
     def _clean(
-        self, centres: ArrayLike, radii: ArrayLike, observe_velocity: ArrayLike | None, hint: FloatArray
-    ) -> tuple[FloatArray, FloatArray, BoolArray, FloatArray]:
+        self, centres: ArrayLike, radii: ArrayLike, observe_velocity: ArrayLike | None, hint: FloatArray,
+        loc: BoolArray,
+    ) -> tuple[FloatArray, FloatArray, BoolArray, FloatArray, BoolArray]:
         try:
             c = np.asarray(centres, dtype=float).reshape(-1, 2)
             r = np.asarray(radii, dtype=float).reshape(-1)
@@ -215,15 +234,16 @@ class ObstacleTracker:
                 if observe_velocity is None
                 else np.asarray(observe_velocity, dtype=bool).reshape(-1)
             )
-            if c.shape[0] != r.shape[0] or ov.shape[0] != r.shape[0] or hint.shape[0] != r.shape[0]:
+            if (c.shape[0] != r.shape[0] or ov.shape[0] != r.shape[0] or hint.shape[0] != r.shape[0]
+                    or loc.shape[0] != r.shape[0]):
                 raise ValueError("detection arrays disagree in length")
         except (TypeError, ValueError):
             self.stats["bad_detections"] += 1
-            return np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=bool), np.zeros((0, 2))
+            return np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=bool), np.zeros((0, 2)), np.zeros(0, dtype=bool)
         good = np.isfinite(c).all(axis=1) & np.isfinite(r) & (r >= 0)
         if not good.all():
             self.stats["dropped_detections"] += int((~good).sum())
-        return c[good], r[good], ov[good], hint[good]
+        return c[good], r[good], ov[good], hint[good], loc[good]
 
     def _predict(self, dt: float) -> None:
         if dt == 0.0 or len(self) == 0:
@@ -286,7 +306,7 @@ class ObstacleTracker:
             self.stats["dropped_tentative"] += int((drop & ~self._confirmed).sum())
             self._keep(np.flatnonzero(~drop))
 
-    def _spawn(self, c: FloatArray, r: FloatArray, t: float, hint: FloatArray) -> None:
+    def _spawn(self, c: FloatArray, r: FloatArray, t: float, hint: FloatArray, loc: BoolArray) -> None:
         n = c.shape[0]
         if n == 0:
             return
@@ -308,6 +328,7 @@ class ObstacleTracker:
         has: BoolArray = np.asarray(np.isfinite(hint).all(axis=1), dtype=bool)
         self._hint = np.concatenate([self._hint, np.where(has[:, None], hint, np.nan)])
         self._hint_t = np.concatenate([self._hint_t, np.where(has, t, -np.inf)])
+        self._located_t = np.concatenate([self._located_t, np.where(loc, t, -np.inf)])
         self.stats["spawned"] += n
         if len(self) > pr.max_tracks:
             self.stats["track_overflow"] += len(self) - pr.max_tracks
@@ -316,7 +337,7 @@ class ObstacleTracker:
 
     def _keep(self, idx: np.ndarray) -> None:
         for name in ("_id", "_pos", "_vel", "_cov", "_radius", "_hits", "_misses", "_last_seen", "_confirmed",
-                     "_hint", "_hint_t"):
+                     "_hint", "_hint_t", "_located_t"):
             setattr(self, name, getattr(self, name)[idx])
 
     # ---------------------------------------------------------------- output
@@ -368,6 +389,18 @@ class ObstacleTracker:
             )
             for i in range(len(self))
         ]
+
+    def located_tracks(self, max_age: float) -> tuple[FloatArray, FloatArray]:
+        """Confirmed tracks reported static whose place a locating detection (a camera cluster,
+        see `update(located=...)`) confirmed within the last max_age [s]: centres (L, 2) [m] at
+        the last update's time, world frame, and radii (L,) [m] (no margin). What a range sensor
+        whose cone holds one of these centres must echo (the obstacle's surface lies between the
+        sensor and its centre)."""
+        if self._t is None or len(self) == 0:
+            return np.zeros((0, 2)), np.zeros(0)
+        still = ~np.any(self.reported_velocity() != 0.0, axis=1)
+        keep = self._confirmed & still & (self._t - self._located_t <= max_age)
+        return self._pos[keep].copy(), self._radius[keep].copy()
 
     def velocity_estimates(self) -> FloatArray:
         """(T,) the filters' raw velocity estimates [m/s], before significance gating."""

@@ -188,6 +188,40 @@ def camera_disagreement(
     return out
 
 
+def centres_in_cones(
+    array: UltrasonicArray,
+    ranges: ArrayLike,
+    pose: ArrayLike,
+    centres: ArrayLike,
+    tolerance: float,
+    cone_fraction: float = 0.7,
+) -> FloatArray:
+    """(S,) per sensor the distance [m] to the nearest of the given obstacle centres (world frame)
+    that a sensor answering `ranges` missed: centre well inside the cone (cone_fraction of the
+    half-angle), beyond min_range + tolerance, and closer than the answer - tolerance (an echo)
+    or max_range - tolerance (+inf, nothing in range). An obstacle whose centre lies in the cone
+    has its surface between the sensor and that centre, so a healthy sensor echoes at most at
+    the centre's distance. nan answers (no information) take +inf: the distance says what a
+    sensor would have to miss. inf where no centre qualifies."""
+    r = np.asarray(ranges, dtype=float)
+    c = np.asarray(centres, dtype=float).reshape(-1, 2)
+    out = np.full(len(array), np.inf)
+    if c.shape[0] == 0 or len(array) == 0:
+        return out
+    answer = np.where(np.isfinite(r), r, array.max_range)
+    poses = array.sensor_poses(pose)
+    rel = c[:, None, :] - poses[None, :, :2]
+    rho = np.hypot(rel[..., 0], rel[..., 1])
+    bearing = np.arctan2(rel[..., 1], rel[..., 0]) - poses[None, :, 2]
+    bearing = (bearing + np.pi) % (2.0 * np.pi) - np.pi
+    inside = (
+        (np.abs(bearing) <= cone_fraction * array.half_angles)
+        & (rho >= array.min_range + tolerance)
+        & (rho < answer - tolerance)
+    )
+    return np.asarray(np.where(inside, rho, np.inf).min(axis=0), dtype=float)
+
+
 def arcs_explained(
     array: UltrasonicArray, ranges: ArrayLike, pose: ArrayLike, points: ArrayLike, tolerance: float
 ) -> BoolArray:
