@@ -39,6 +39,10 @@ class CameraConfig(BaseModel):
     reopen_backoff_max: float = Field(5.0, gt=0, le=600, description="the wait doubles up to this [s]")
     reopen_backoff_factor: float = Field(2.0, ge=1.0, le=10, description="growth of the wait per failed attempt")
     detect_frozen: bool = Field(True, description="a frame identical to the previous one is not new")
+    decode_mjpeg: bool = Field(
+        True, description="read an MJPEG source opened by FFmpeg as JPEG packets and decode each one, so every frame "
+        "comes with the size it was sent at (OpenCV's FFmpeg reader scales every frame to the first frame's size)",
+    )
     join_timeout: float | None = Field(
         None, gt=0, le=60, description="stop() waits this long for the reader thread [s]; default open/read timeout + 0.5"
     )

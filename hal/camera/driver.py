@@ -9,7 +9,17 @@ doubles on every failed attempt up to `reopen_backoff_max`, and goes back to the
 once frames flow again. Health (`hal.health.Health`): updated on every new frame; stale after
 `stale_after` without one; fault set while the source cannot be opened; counters:
 open_attempts, reopen_attempts, open_failures, read_failures, frozen_frames, stall_reopens,
-frames_dropped (replaced by a newer frame before anyone took them), bad_frames.
+frames_dropped (replaced by a newer frame before anyone took them), bad_frames, size_changes
+(a frame of another size than the one before it), wrong_size (a frame of another size than
+`frame_width` x `frame_height`, when configured: not published, health degraded).
+
+Frames are delivered at the size they were sent at, never scaled. OpenCV's FFmpeg reader scales
+every decoded frame to the size of the stream's first frame (checked with opencv-python-headless
+4.x on the twin's HTTP MJPEG stream: 160x120 parts came out as 320x240 upscaled pictures, 640x480
+ones downscaled), which would hide a camera that changed its resolution from everything after it.
+So an MJPEG source opened by FFmpeg (`decode_mjpeg`) is read as its JPEG packets
+(CAP_PROP_FORMAT = -1) and each packet is decoded here (`cv2.imdecode`), with its own size. Other
+codecs are decoded by OpenCV (a V4L2 device does not change size while it streams).
 """
 
 from __future__ import annotations
@@ -69,6 +79,7 @@ class CameraDriver(Component):
         self._seq = 0
         self._backoff = self.config.reopen_backoff_initial
         self._opened_once = False
+        self._size: tuple[int, int] | None = None  # (width, height) of the last frame [px]
         self.is_open = False
 
     # --- lifecycle ---------------------------------------------------------------------------
@@ -134,7 +145,7 @@ class CameraDriver(Component):
         """Health snapshot plus the source, whether it is open and the current reopen wait."""
         snap = self.health.snapshot()
         snap.update(source=str(self.config.source), open=self.is_open, backoff_s=round(self._backoff, 3),
-                    last_seq=self._seq)
+                    last_seq=self._seq, frame_size=list(self._size) if self._size is not None else None)
         return snap
 
     # --- reader thread -----------------------------------------------------------------------
@@ -146,6 +157,19 @@ class CameraDriver(Component):
             self._latest = Frame(image=image, seq=self._seq, t_mono=t_mono, t_ns=time.time_ns())
             self._taken = False
         self.health.mark_update(t_mono)
+
+    def _size_ok(self, width: int, height: int) -> bool:
+        """Note a size change; refuse a frame of another size than the configured one (degraded)."""
+        if self._size is not None and self._size != (width, height):
+            self.health.count("size_changes")
+        self._size = (width, height)
+        want = (self.config.frame_width, self.config.frame_height)
+        if None in want or want == (width, height):
+            self.health.clear_degraded("frame_size")
+            return True
+        self.health.count("wrong_size")
+        self.health.set_degraded("frame_size", f"frames of {width}x{height} px, configured {want[0]}x{want[1]}")
+        return False
 
     def _wait_backoff(self) -> None:
         self._stop.wait(self._backoff)
@@ -192,6 +216,8 @@ class CameraDriver(Component):
                     continue
                 if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
                     self.health.count("bad_frames")
+                elif not self._size_ok(image.shape[1], image.shape[0]):
+                    pass  # counted and reported by _size_ok; never scaled to fit
                 elif cfg.detect_frozen and prev is not None and np.array_equal(image, prev):
                     self.health.count("frozen_frames")
                 else:
@@ -212,7 +238,44 @@ class CameraDriver(Component):
             self.is_open = False
 
 
-def _open_opencv_capture(cfg: CameraConfig) -> cv2.VideoCapture:
+class JpegPackets:
+    """A capture read as JPEG packets (CAP_PROP_FORMAT = -1), each decoded with its own size.
+
+    Same read() / isOpened() / release() as cv2.VideoCapture; a packet that does not decode is a
+    failed read of that frame (ok False is not returned for it: the stream is fine, the frame is
+    not), given as an empty image so that the reader counts a bad frame.
+    """
+
+    def __init__(self, capture: cv2.VideoCapture) -> None:
+        self.capture = capture
+        self.undecodable = 0
+
+    def isOpened(self) -> bool:  # cv2.VideoCapture's name
+        return bool(self.capture.isOpened())
+
+    def read(self) -> tuple[bool, NDArray[np.uint8] | None]:
+        ok, packet = self.capture.read()
+        if not ok or packet is None:
+            return False, None
+        image = cv2.imdecode(np.asarray(packet, dtype=np.uint8).reshape(-1), cv2.IMREAD_COLOR)
+        if image is None:
+            self.undecodable += 1
+            return True, np.zeros((0, 0), np.uint8)
+        return True, np.asarray(image, dtype=np.uint8)
+
+    def release(self) -> None:
+        self.capture.release()
+
+    def get(self, prop: int) -> float:
+        return float(self.capture.get(prop))
+
+
+def _fourcc(cap: cv2.VideoCapture) -> str:
+    code = int(cap.get(cv2.CAP_PROP_FOURCC))
+    return "".join(chr((code >> (8 * i)) & 0xFF) for i in range(4))
+
+
+def _open_opencv_capture(cfg: CameraConfig) -> cv2.VideoCapture | JpegPackets:
     """Open the configured source with OpenCV.
 
     The open/read timeouts are passed to the backends that take them (FFmpeg, GStreamer; OpenCV
@@ -236,9 +299,13 @@ def _open_opencv_capture(cfg: CameraConfig) -> cv2.VideoCapture:
             cap = cv2.VideoCapture(cfg.source, api)
     else:
         cap = cv2.VideoCapture(cfg.source, api)
-    if cap.isOpened():
-        for prop, value in ((cv2.CAP_PROP_FRAME_WIDTH, cfg.frame_width),
-                            (cv2.CAP_PROP_FRAME_HEIGHT, cfg.frame_height), (cv2.CAP_PROP_FPS, cfg.fps)):
-            if value is not None:
-                cap.set(prop, float(value))
+    if not cap.isOpened():
+        return cap
+    if cfg.decode_mjpeg and cap.getBackendName() == "FFMPEG" and _fourcc(cap) == "MJPG" \
+            and cap.set(cv2.CAP_PROP_FORMAT, -1):
+        return JpegPackets(cap)  # a stream: the size requests below would be ignored anyway
+    for prop, value in ((cv2.CAP_PROP_FRAME_WIDTH, cfg.frame_width),
+                        (cv2.CAP_PROP_FRAME_HEIGHT, cfg.frame_height), (cv2.CAP_PROP_FPS, cfg.fps)):
+        if value is not None:
+            cap.set(prop, float(value))
     return cap

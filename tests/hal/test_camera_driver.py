@@ -162,3 +162,32 @@ def test_component_contract(twin):
         assert d.lifecycle == Lifecycle.FINALIZED and not d.running
 
     asyncio.run(body())
+
+
+def test_a_resolution_change_reaches_the_caller_unscaled(driver, twin):
+    """OpenCV's FFmpeg reader scales every frame to the first one's size; the driver reads the JPEG
+    packets itself, so the half-size parts of the "resized" fault arrive as 160x120 pictures."""
+    assert wait_until(lambda: driver.latest() is not None)
+    assert driver.latest().image.shape == (240, 320, 3)
+    twin.set_fault("resized")
+    assert wait_until(lambda: driver.latest().image.shape == (120, 160, 3))
+    assert driver.health.counters["size_changes"] >= 1
+    assert driver.snapshot()["frame_size"] == [160, 120]
+    twin.set_fault("none")
+    assert wait_until(lambda: driver.latest().image.shape == (240, 320, 3))
+
+
+def test_frames_of_another_size_than_configured_are_refused_and_degrade(twin):
+    d = CameraDriver(fast_config(twin.url, frame_width=320, frame_height=240))
+    d.start()
+    try:
+        assert wait_until(lambda: d.health.state() == "ok")
+        twin.set_fault("resized")
+        assert wait_until(lambda: d.health.state() == "degraded")
+        assert "160x120" in (d.health.degraded_reason() or "")
+        assert d.health.counters["wrong_size"] >= 1
+        assert d.latest().image.shape == (240, 320, 3)  # nothing of the wrong size was published
+        twin.set_fault("none")
+        assert wait_until(lambda: d.health.state() == "ok")
+    finally:
+        assert d.stop()

@@ -47,3 +47,39 @@ def test_obstacle_found_through_the_stream():
     finally:
         assert driver.stop()
         twin.stop()
+
+
+def test_resized_frames_on_the_stream_are_rejected_and_degrade_the_camera():
+    """The twin's "resized" fault on the real HTTP stream: the driver delivers the half-size frames
+    unscaled, perception rejects them, and the camera's health (what the stale-sensor policy and
+    the sensor_degraded event read) says so; full-size frames make it trusted again."""
+    from robotd.service.camera_worker import CameraWorker
+
+    twin = CameraTwin(scene, CameraTwinParams(fps=12))
+    twin.start()
+    driver = CameraDriver(CameraConfig(source=twin.url, backend="ffmpeg"))
+    detector = CameraObstacleDetector(CameraModel(twin.params.camera))
+    worker = CameraWorker(driver, detector, lambda t: POSE)
+    driver.start()
+    worker.start()
+
+    def wait(pred) -> bool:
+        end = time.monotonic() + 20.0
+        while not pred() and time.monotonic() < end:
+            time.sleep(0.02)
+        return bool(pred())
+
+    try:
+        assert wait(lambda: worker.counters["frames"] >= 3)
+        assert driver.health.degraded_reason() is None
+        twin.set_fault("resized")
+        assert wait(lambda: driver.health.degraded_reason() is not None)
+        reason = driver.health.degraded_reason() or ""
+        assert "rejected" in reason and "(120, 160, 3)" in reason
+        assert driver.health.state() == "degraded"
+        twin.set_fault("none")
+        assert wait(lambda: driver.health.degraded_reason() is None)
+    finally:
+        worker.stop()
+        assert driver.stop()
+        twin.stop()
