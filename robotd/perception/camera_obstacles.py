@@ -41,6 +41,9 @@ class CameraPerceptionParams(BaseModel):
     segmentation: FloorSegmentationParams = FloorSegmentationParams()
 
 
+EDGE_COLUMNS = 1  # contacts this close to the image's side (in columns) are at the view's edge
+
+
 def _empty_points() -> FloatArray:
     return np.zeros((0, 2))
 
@@ -51,7 +54,9 @@ class CameraDetection:
 
     points (N,2): where something that is not floor meets the floor; columns (N,): image column
     of each; ranges (N,): distance from the camera's floor point [m]; clipped (N,): the contact is
-    below the image's bottom edge, so the obstacle is at most this far; visible (M,2): polygon of
+    below the image's bottom edge, so the obstacle is at most this far; edge (N,): the contact is
+    clipped or in one of the image's outermost columns, so its obstacle may go on beyond the view;
+    visible (M,2): polygon of
     the floor seen free (from the nearest visible floor out to each contact or to max_range);
     camera_xy (2,): the camera's floor point; reason: why the frame gave nothing ("" if it was used).
     """
@@ -60,6 +65,7 @@ class CameraDetection:
     columns: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     ranges: FloatArray = field(default_factory=lambda: np.zeros(0))
     clipped: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    edge: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
     visible: FloatArray = field(default_factory=_empty_points)
     camera_xy: FloatArray = field(default_factory=lambda: np.full(2, np.nan))
     reason: str = ""
@@ -167,6 +173,7 @@ class CameraObstacleDetector:
             columns=cols[keep].astype(np.int64),
             ranges=rng[keep],
             clipped=clipped[keep],
+            edge=(clipped | (cols <= EDGE_COLUMNS) | (cols >= m.width - 1 - EDGE_COLUMNS))[keep],
             visible=transform_points_to_world(visible_base, pose_arr),
             camera_xy=cam_xy,
         )

@@ -72,6 +72,8 @@ class CameraDetectionLike(Protocol):
     def camera_xy(self) -> FloatArray: ...
     @property
     def reason(self) -> str: ...
+    @property
+    def edge(self) -> NDArray[np.bool_]: ...
 
 
 class PerceptionParams(BaseModel):
@@ -149,6 +151,7 @@ class PerceptionFrame:
     obstacles: ObstacleSet
     compute_ms: float = 0.0
     notes: list[str] = field(default_factory=list)
+    camera_circles: int = 0  # the first this many of centres / radii are the camera's
 
 
 class PerceptionPipeline:
@@ -190,6 +193,7 @@ class PerceptionPipeline:
         *,
         camera_visible: ArrayLike | None = None,
         camera_viewpoint: ArrayLike | None = None,
+        camera_edge: ArrayLike | None = None,
     ) -> ObstacleSet:
         """One cycle. t [s]; pose (3,) x, y, yaw of base_link in the world frame;
         ultrasonic_readings: sensor name -> range [m] (inf: nothing within max_range; nan or
@@ -197,7 +201,9 @@ class PerceptionPipeline:
         camera's floor contacts in the world frame, None when the camera is down or stale;
         camera_visible (V, 2): polygon of the floor the camera saw free, world frame (None: no
         camera visibility this cycle); camera_viewpoint (2,): the camera's floor point in the
-        world frame, which lets fit_circles fit arcs of round obstacles. Returns the tracked
+        world frame, which lets fit_circles fit arcs of round obstacles; camera_edge (M,) bool:
+        the point is at the edge of the camera's view (its obstacle may go on beyond it: the
+        circles of such a cluster are partial, see ObstacleTracker.update). Returns the tracked
         obstacles (margin added)."""
         start = time.perf_counter()
         p = self.params
@@ -207,6 +213,7 @@ class PerceptionPipeline:
         if unknown:
             self.stats["unknown_sensor"] += len(unknown)
             notes.append(f"unknown ultrasonic sensors {sorted(map(str, unknown))}")
+        edge = self._edge_of(camera_points, camera_edge)
         cam = self._points(camera_points, "camera_points")
         if pose_arr is None:
             # without a pose nothing can be placed in the world: coast on the tracks
@@ -233,14 +240,19 @@ class PerceptionPipeline:
         observe_velocity = np.zeros(radii.shape[0], dtype=bool)
         located = np.zeros(radii.shape[0], dtype=bool)
         located[: cam_radii.shape[0]] = True  # a camera circle places the obstacle; an arc only bounds it
+        partial = np.zeros(radii.shape[0], dtype=bool)
         if cam is not None:
             whole, owner = self._whole_clusters(cam, cam_centres)
-            observe_velocity[: cam_radii.shape[0]] = whole
+            cut = self._cut_clusters(cam, edge, owner, cam_centres)
+            partial[: cam_radii.shape[0]] = cut
+            observe_velocity[: cam_radii.shape[0]] = whole & ~cut
             hints[: cam_radii.shape[0]] = _share_within(hints[: cam_radii.shape[0]], owner)
         visible = self._visibility(ranges, pose_arr, camera_visible if cam is not None else None)
-        obstacles = self.tracker.update(t, centres, radii, visible, observe_velocity, hints, located)
+        obstacles = self.tracker.update(t, centres, radii, visible, observe_velocity, hints, located, partial)
         self._cross_check(ranges, pose_arr, cam)
         self._record(t, ranges, us_points, dropped, cam, centres, radii, observe_velocity, obstacles, start, notes)
+        if self.last is not None:
+            self.last.camera_circles = int(cam_radii.shape[0])
         return obstacles
 
     def update_with_detection(
@@ -258,7 +270,8 @@ class PerceptionPipeline:
                 self.stats["camera_rejected"] += 1
             return self.update(t, pose, ultrasonic_readings, None)
         return self.update(
-            t, pose, ultrasonic_readings, camera.points, camera_visible=camera.visible, camera_viewpoint=camera.camera_xy
+            t, pose, ultrasonic_readings, camera.points, camera_visible=camera.visible, camera_viewpoint=camera.camera_xy,
+            camera_edge=getattr(camera, "edge", None),
         )
 
     # ---------------------------------------------------------------- steps
@@ -312,6 +325,35 @@ class PerceptionPipeline:
         d2 = ((points[None, :, :] - centres[:, None, :]) ** 2).sum(axis=-1)
         owner = np.asarray(labels[np.argmin(d2, axis=1)], dtype=np.intp)
         return np.bincount(owner, minlength=int(labels.max()) + 1)[owner] == 1, owner
+
+    def _edge_of(self, points: ArrayLike | None, edge: ArrayLike | None) -> BoolArray | None:
+        """camera_edge aligned with the finite camera points `_points` keeps (None: unknown)."""
+        if points is None or edge is None:
+            return None
+        try:
+            arr = np.asarray(points, dtype=float).reshape(-1, 2)
+            e = np.asarray(edge, dtype=bool).reshape(-1)
+        except (TypeError, ValueError):
+            self.stats["bad_camera_edge"] += 1
+            return None
+        if e.shape[0] != arr.shape[0]:
+            self.stats["bad_camera_edge"] += 1
+            return None
+        return np.asarray(e[np.isfinite(arr).all(axis=1)], dtype=bool)
+
+    def _cut_clusters(
+        self, points: FloatArray, edge: BoolArray | None, owner: NDArray[np.intp], centres: FloatArray
+    ) -> BoolArray:
+        """(K,) True for circles of a cluster with a point at the edge of the camera's view."""
+        out = np.zeros(centres.shape[0], dtype=bool)
+        if edge is None or centres.shape[0] == 0 or points.shape[0] == 0 or not edge.any():
+            return out
+        labels = cluster_labels(points, self.params.cluster_distance)
+        cut_label = np.zeros(int(labels.max()) + 1, dtype=bool)
+        cut_label[labels[edge]] = True
+        out = cut_label[owner]
+        self.stats["camera_cut_circles"] += int(out.sum())
+        return np.asarray(out, dtype=bool)
 
     def _range_rates(self, t: float, ranges: FloatArray, pose: FloatArray) -> FloatArray:
         """(S,) each sensor's surface velocity along its beam axis [m/s] (negative: approaching),

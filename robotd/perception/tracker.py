@@ -14,7 +14,15 @@ Velocities: detections flagged `observe_velocity=False` (e.g. circles fitted to 
 which slides along a wall with the robot rather than with the obstacle) correct the position only.
 A velocity is reported only when it is significant: the track has `velocity_min_hits` detections,
 and the speed is at least `static_speed` and at least `velocity_significance` standard deviations
-of its estimate; otherwise the obstacle is reported static (velocity exactly 0).
+of its estimate; otherwise the obstacle is reported static (velocity exactly 0). A track once
+reported moving keeps its filtered velocity while that stays at least `static_speed`: evidence
+that it stopped is a slow estimate, not an uncertain one (a crosser seen only in pieces, or by
+position-only detections, gets no velocity information, and the growing uncertainty alone
+would report it standing while it drives on).
+
+Partial detections (`partial`: a camera cluster cut by the edge of the image) are pieces of an
+obstacle whose centre and radius are not the obstacle's: they keep the track alive and move it
+only as far as needed to cover them, never shrink it, and give no velocity.
 
 Units and frames: metres, seconds, m/s, in the world (map/odom) frame of REP-105.
 """
@@ -62,6 +70,10 @@ class TrackerParams(BaseModel):
     velocity_min_hits: int = Field(5, ge=1, le=1000, description="detections before a track's velocity is reported")
     max_speed: float = Field(3.0, gt=0, le=100, description="reported speeds are clamped to this [m/s]")
     radius_gain: float = Field(0.5, gt=0, le=1, description="weight of a new detection's radius")
+    velocity_size_jump: float = Field(
+        0.15, gt=0, le=10, description="a detection whose radius differs from its track's by more than this gives no "
+        "velocity [m]: another fit of the same obstacle (a whole arc vs a visible half) moves its centre, not the obstacle",
+    )
     max_tracks: int = Field(256, ge=1, le=4096, description="tracks kept at most (the least recently seen go first)")
     hint_max_age: float = Field(
         1.0, gt=0, le=10, description="a velocity hint (e.g. an ultrasonic range rate) is reported this long [s]"
@@ -125,6 +137,7 @@ class ObstacleTracker:
         self._hint = np.full((n, 2), np.nan)
         self._hint_t = np.full(n, -np.inf)
         self._located_t = np.full(n, -np.inf)
+        self._moving = np.zeros(n, dtype=bool)
 
     def reset(self) -> None:
         """Forget every track (e.g. after the robot was relocalised)."""
@@ -144,6 +157,7 @@ class ObstacleTracker:
         observe_velocity: ArrayLike | None = None,
         velocity_hint: ArrayLike | None = None,
         located: ArrayLike | None = None,
+        partial: ArrayLike | None = None,
     ) -> ObstacleSet:
         """Advance to time t [s] with this cycle's detections and return `obstacles()`.
 
@@ -153,7 +167,12 @@ class ObstacleTracker:
         measured otherwise (e.g. an ultrasonic range rate along its beam), reported for a track
         whose filtered velocity is not significant, for `hint_max_age` after its last hint;
         located (K,) bool, default all False: the detection places the obstacle itself (a camera
-        cluster), not just somewhere on an ultrasonic arc (see `located_tracks`). Bad rows (non-finite, negative radius) are dropped and counted in `stats`; a bad or
+        cluster), not just somewhere on an ultrasonic arc (see `located_tracks`); partial (K,)
+        bool, default all False: the detection is a piece of its obstacle cut by the edge of the
+        sensor's view (a camera cluster at the image's border), so neither its centre nor its
+        radius is the obstacle's: it is associated anywhere within a track's radius (+ gate), it
+        moves the track only as far as needed to cover it, never shrinks it, and gives no
+        velocity. Bad rows (non-finite, negative radius) are dropped and counted in `stats`; a bad or
         backwards time is counted and treated as no elapsed time.
         """
         if not np.isfinite(t):
@@ -170,16 +189,17 @@ class ObstacleTracker:
             k = 0
         hint = self._hints(velocity_hint, k)
         loc = self._located(located, k)
-        c, r, obs_vel, hint, loc = self._clean(centres, radii, observe_velocity, hint, loc)
+        part = self._located(partial, k)
+        c, r, obs_vel, hint, loc, part = self._clean(centres, radii, observe_velocity, hint, loc, part)
         self.stats["cycles"] += 1
         self.stats["detections"] += len(r)
 
         self._predict(dt)
-        det_for_track, track_for_det = self._associate(c, r)
+        det_for_track, track_for_det = self._associate(c, r, part)
         matched = det_for_track >= 0
         if matched.any():
             self._correct(np.flatnonzero(matched), c[det_for_track[matched]], r[det_for_track[matched]],
-                          obs_vel[det_for_track[matched]], t)
+                          obs_vel[det_for_track[matched]], t, part[det_for_track[matched]])
             rows = np.flatnonzero(matched)
             h = hint[det_for_track[matched]]
             has = np.isfinite(h).all(axis=1)
@@ -196,6 +216,7 @@ class ObstacleTracker:
         self._forget(t)
         new = track_for_det < 0
         self._spawn(c[new], r[new], t, hint[new], loc[new])
+        self._update_moving()
         return self.obstacles()
 
     def _located(self, located: ArrayLike | None, k: int) -> BoolArray:
@@ -224,8 +245,8 @@ class ObstacleTracker:
 
     def _clean(
         self, centres: ArrayLike, radii: ArrayLike, observe_velocity: ArrayLike | None, hint: FloatArray,
-        loc: BoolArray,
-    ) -> tuple[FloatArray, FloatArray, BoolArray, FloatArray, BoolArray]:
+        loc: BoolArray, part: BoolArray,
+    ) -> tuple[FloatArray, FloatArray, BoolArray, FloatArray, BoolArray, BoolArray]:
         try:
             c = np.asarray(centres, dtype=float).reshape(-1, 2)
             r = np.asarray(radii, dtype=float).reshape(-1)
@@ -235,15 +256,16 @@ class ObstacleTracker:
                 else np.asarray(observe_velocity, dtype=bool).reshape(-1)
             )
             if (c.shape[0] != r.shape[0] or ov.shape[0] != r.shape[0] or hint.shape[0] != r.shape[0]
-                    or loc.shape[0] != r.shape[0]):
+                    or loc.shape[0] != r.shape[0] or part.shape[0] != r.shape[0]):
                 raise ValueError("detection arrays disagree in length")
         except (TypeError, ValueError):
             self.stats["bad_detections"] += 1
-            return np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=bool), np.zeros((0, 2)), np.zeros(0, dtype=bool)
+            none = np.zeros(0, dtype=bool)
+            return np.zeros((0, 2)), np.zeros(0), none, np.zeros((0, 2)), none, none
         good = np.isfinite(c).all(axis=1) & np.isfinite(r) & (r >= 0)
         if not good.all():
             self.stats["dropped_detections"] += int((~good).sum())
-        return c[good], r[good], ov[good], hint[good], loc[good]
+        return c[good], r[good], ov[good], hint[good], loc[good], part[good]
 
     def _predict(self, dt: float) -> None:
         if dt == 0.0 or len(self) == 0:
@@ -254,7 +276,7 @@ class ObstacleTracker:
         q = self.params.acceleration_sigma**2 * np.outer(g, g)
         self._cov = f @ self._cov @ f.T + q
 
-    def _associate(self, c: FloatArray, r: FloatArray) -> tuple[np.ndarray, np.ndarray]:
+    def _associate(self, c: FloatArray, r: FloatArray, part: BoolArray) -> tuple[np.ndarray, np.ndarray]:
         """det_for_track (T,) detection index or -1; track_for_det (K,) track index or -1."""
         n_tracks, n_det = len(self), c.shape[0]
         det_for_track = np.full(n_tracks, -1, dtype=np.intp)
@@ -263,6 +285,7 @@ class ObstacleTracker:
             return det_for_track, track_for_det
         dist = np.hypot(self._pos[:, None, 0] - c[None, :, 0], self._pos[:, None, 1] - c[None, :, 1])
         gate = self.params.gate + self.params.gate_radius_factor * np.minimum(self._radius[:, None], r[None, :])
+        gate = np.where(part[None, :], np.maximum(gate, self.params.gate + self._radius[:, None]), gate)
         allowed = dist <= gate
         rows, cols = linear_sum_assignment(np.where(allowed, dist, _NO_MATCH))
         ok = allowed[rows, cols]
@@ -270,12 +293,21 @@ class ObstacleTracker:
         track_for_det[cols[ok]] = rows[ok]
         return det_for_track, track_for_det
 
-    def _correct(self, idx: np.ndarray, z: FloatArray, zr: FloatArray, obs_vel: BoolArray, t: float) -> None:
+    def _correct(self, idx: np.ndarray, z: FloatArray, zr: FloatArray, obs_vel: BoolArray, t: float,
+                 part: BoolArray) -> None:
+        if part.any():  # a piece cut by the view's edge: cover it, nothing more
+            self._cover(idx[part], z[part], zr[part], t)
+            keep = ~part
+            idx, z, zr, obs_vel = idx[keep], z[keep], zr[keep], obs_vel[keep]
+            if idx.size == 0:
+                return
         p = self._cov[idx]  # (m, 2, 2)
         rvar = self.params.measurement_sigma**2
         s = p[:, 0, 0] + rvar
         k0 = p[:, 0, 0] / s
-        k1 = np.where(obs_vel, p[:, 1, 0] / s, 0.0)
+        same_fit = np.abs(zr - self._radius[idx]) <= self.params.velocity_size_jump
+        self.stats["size_jumps"] += int((obs_vel & ~same_fit).sum())
+        k1 = np.where(obs_vel & same_fit, p[:, 1, 0] / s, 0.0)
         innov = z - self._pos[idx]
         self._pos[idx] += k0[:, None] * innov
         self._vel[idx] += k1[:, None] * innov
@@ -291,6 +323,35 @@ class ObstacleTracker:
         self._misses[idx] = 0
         self._last_seen[idx] = t
         self._confirmed[idx] |= self._hits[idx] >= self.params.confirm_hits
+
+    def _cover(self, idx: np.ndarray, z: FloatArray, zr: FloatArray, t: float) -> None:
+        """Partial detections: move each track just far enough that its circle covers the piece
+        (radius unchanged unless the piece is larger); count a hit; no velocity information."""
+        d = z - self._pos[idx]
+        dist = np.hypot(d[:, 0], d[:, 1])
+        self._radius[idx] = np.maximum(self._radius[idx], zr)
+        excess = np.maximum(dist + zr - self._radius[idx], 0.0)
+        unit = d / np.maximum(dist, 1e-9)[:, None]
+        self._pos[idx] += unit * excess[:, None]
+        self._hits[idx] += 1
+        self._misses[idx] = 0
+        self._last_seen[idx] = t
+        self._confirmed[idx] |= self._hits[idx] >= self.params.confirm_hits
+        self.stats["partial_detections"] += int(idx.size)
+
+    def _update_moving(self) -> None:
+        """A track seen moving (significant velocity) stays moving while its filtered speed is at
+        least static_speed: evidence that it stopped is a slow estimate, not an uncertain one."""
+        speed = np.hypot(self._vel[:, 0], self._vel[:, 1])
+        self._moving = (self._moving | self._significant()) & (speed >= self.params.static_speed)
+
+    def _significant(self) -> BoolArray:
+        pr = self.params
+        speed = np.hypot(self._vel[:, 0], self._vel[:, 1])
+        sigma = np.sqrt(np.maximum(self._cov[:, 1, 1], 0.0))
+        return np.asarray(
+            (speed >= pr.static_speed) & (speed >= pr.velocity_significance * sigma) & (speed > 0)
+            & (self._hits >= pr.velocity_min_hits), dtype=bool)
 
     def _forget(self, t: float) -> None:
         pr = self.params
@@ -329,6 +390,7 @@ class ObstacleTracker:
         self._hint = np.concatenate([self._hint, np.where(has[:, None], hint, np.nan)])
         self._hint_t = np.concatenate([self._hint_t, np.where(has, t, -np.inf)])
         self._located_t = np.concatenate([self._located_t, np.where(loc, t, -np.inf)])
+        self._moving = np.concatenate([self._moving, np.zeros(n, dtype=bool)])
         self.stats["spawned"] += n
         if len(self) > pr.max_tracks:
             self.stats["track_overflow"] += len(self) - pr.max_tracks
@@ -337,7 +399,7 @@ class ObstacleTracker:
 
     def _keep(self, idx: np.ndarray) -> None:
         for name in ("_id", "_pos", "_vel", "_cov", "_radius", "_hits", "_misses", "_last_seen", "_confirmed",
-                     "_hint", "_hint_t", "_located_t"):
+                     "_hint", "_hint_t", "_located_t", "_moving"):
             setattr(self, name, getattr(self, name)[idx])
 
     # ---------------------------------------------------------------- output
@@ -345,13 +407,7 @@ class ObstacleTracker:
         """(T,) velocities as reported [m/s]: 0 unless significant, clamped to max_speed."""
         pr = self.params
         speed = np.hypot(self._vel[:, 0], self._vel[:, 1])
-        sigma = np.sqrt(np.maximum(self._cov[:, 1, 1], 0.0))
-        significant = (
-            (speed >= pr.static_speed)
-            & (speed >= pr.velocity_significance * sigma)
-            & (speed > 0)
-            & (self._hits >= pr.velocity_min_hits)
-        )
+        significant = self._significant() | (self._moving & (speed >= pr.static_speed))
         scale = np.where(significant, np.minimum(1.0, pr.max_speed / np.where(speed > 0, speed, 1.0)), 0.0)
         out = self._vel * scale[:, None]
         now = -np.inf if self._t is None else self._t

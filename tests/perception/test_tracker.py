@@ -213,3 +213,42 @@ def test_track_count_is_bounded() -> None:
 def test_negative_margin_is_refused() -> None:
     with pytest.raises(ValueError):
         ObstacleTracker(safety_margin=-0.1)
+
+
+def test_a_piece_cut_by_the_view_edge_neither_shrinks_nor_drags_a_track() -> None:
+    # a 0.8 m crosser seen whole, then only a small piece of its near side (the rest is beyond the
+    # image's edge): the piece is covered by the track, which keeps its size and its motion
+    tr = ObstacleTracker()
+    v = np.array([0.0, -0.4])
+    for k in range(30):
+        tr.update(k * DT, [np.array([12.0, 18.0]) + v * k * DT], [0.8], everywhere)
+    centre = np.array([12.0, 18.0]) + v * 29 * DT
+    assert tr.obstacles().velocity[0] == pytest.approx(v, abs=0.06)
+    for k in range(30, 50):
+        true = np.array([12.0, 18.0]) + v * k * DT
+        piece = true + np.array([-0.45, -0.55])  # inside the true disc, towards the robot
+        out = tr.update(k * DT, [piece], [0.1], everywhere, partial=[True])
+    assert len(out) == 1
+    assert float(out.semi_axes[0, 0]) == pytest.approx(0.8, abs=0.05)  # not shrunk to the piece
+    true = np.array([12.0, 18.0]) + v * 49 * DT
+    assert np.hypot(*(out.center[0] - true)) < 0.15  # coasting at its velocity, not pulled to the piece
+    assert out.velocity[0] == pytest.approx(v, abs=0.06)  # still reported moving
+    assert np.hypot(*(centre - out.center[0])) > 0.4
+    assert tr.stats["partial_detections"] == 20
+
+
+def test_a_track_seen_moving_stays_moving_until_its_speed_drops() -> None:
+    # seen moving, then detections that carry no velocity (the filter's uncertainty grows):
+    # the velocity stays reported; whole detections of a stopped obstacle bring it to 0
+    tr = ObstacleTracker()
+    v = np.array([0.4, 0.0])
+    for k in range(30):
+        tr.update(k * DT, [np.array([0.0, 0.0]) + v * k * DT], [0.5], everywhere)
+    assert tr.obstacles().velocity[0] == pytest.approx(v, abs=0.05)
+    for k in range(30, 60):
+        out = tr.update(k * DT, [v * k * DT], [0.5], everywhere, observe_velocity=[False])
+    assert out.velocity[0] == pytest.approx(v, abs=0.05)
+    stop = v * 59 * DT
+    for k in range(60, 120):
+        out = tr.update(k * DT, [stop], [0.5], everywhere)
+    assert np.all(out.velocity[0] == 0.0)
