@@ -262,3 +262,30 @@ def test_perception_config_refuses_non_finite_and_absurd_values(key: str, value:
 
     with pytest.raises(ValidationError, match=key):
         PerceptionParams(**{key: value})
+
+
+def test_a_crosser_cut_by_the_image_edge_keeps_its_size_place_and_velocity() -> None:
+    # a 0.8 m crosser seen whole while it approaches, then only the sliver of it left inside the
+    # view's edge (the camera flags those contacts): the sliver's small circle must not become
+    # the obstacle, nor stop it
+    pp = pipeline()
+    v = np.array([0.0, -0.4])
+    start = np.array([3.0, 2.0])
+    view = (0.25, 0.0)
+    for k in range(30):
+        c = start + v * k * DT
+        out = pp.update(k * DT, [0.0, 0.0, 0.0], NONE, near_side(tuple(c), 0.8, view),
+                        camera_visible=fan(view, 0.0), camera_viewpoint=view)
+    assert out.velocity[0] == pytest.approx(v, abs=0.1)
+    before = out.center[0].copy()  # the whole-view fit's own bias stays; the cut must add nothing
+    for k in range(30, 40):
+        c = start + v * k * DT
+        sliver = near_side(tuple(c), 0.8, view)[:4]  # the few contacts left at the image's side
+        out = pp.update(k * DT, [0.0, 0.0, 0.0], NONE, sliver, camera_visible=fan(view, 0.0),
+                        camera_viewpoint=view, camera_edge=np.ones(len(sliver), dtype=bool))
+    big = int(np.argmax(out.semi_axes[:, 0]))
+    assert out.semi_axes[big, 0] == pytest.approx(0.8, abs=0.1)
+    assert np.hypot(*(out.center[big] - (before + v * 1.0))) < 0.15  # coasting on, not pulled to the sliver
+    assert np.hypot(*(out.center[big] - sliver.mean(axis=0))) > 0.5
+    assert out.velocity[big] == pytest.approx(v, abs=0.1)
+    assert pp.stats["camera_cut_circles"] >= 10
