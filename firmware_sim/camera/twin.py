@@ -2,7 +2,7 @@
 
     twin = CameraTwin(world)              # anything with outlines(), obstacle_height(i), robot_pose
     twin.start(); print(twin.url)         # http://127.0.0.1:<port>/stream, for cv2.VideoCapture
-    twin.set_fault("frozen")              # "none" | "frozen" | "lost" | "stalled", at run time
+    twin.set_fault("frozen")              # "none" | "frozen" | "lost" | "stalled" | "resized", at run time
     twin.stop()
 
 The scene can also be a callable returning a `SceneView` (tests use simple scenes that way).
@@ -137,7 +137,8 @@ class CameraTwin:
         return self.server.url
 
     def set_fault(self, fault: StreamFault | str) -> None:
-        """Switch the stream fault at run time: "none", "frozen", "lost" or "stalled"."""
+        """Switch the stream fault at run time: "none", "frozen", "lost", "stalled" or "resized"
+        (frames at half the camera model's size, which perception rejects)."""
         self.server.set_fault(fault)
 
     @property
