@@ -51,6 +51,11 @@ class ArcFitParams:
     the RMS allowance and the flank test;
     wedge_noise_sigmas: the flanks must lie at least as much farther than the middle as a flat
     face's would, less this many standard errors of that difference.
+    radius_slack: a fitted circle (free or wedge) is kept up to this times max_radius. max_radius
+    is where long clusters (walls) are split; a round obstacle of about that size (moving_crossing's
+    r = 0.8 m crosser against the default 0.8 m) otherwise flips from frame to frame between its arc
+    fit and the enclosing circle of its visible half (0.2 m smaller, its centre 0.4 m towards the
+    camera), which the tracker reads as a sideways velocity.
     """
 
     min_points: int = 8
@@ -64,6 +69,7 @@ class ArcFitParams:
     wedge_pad: float = 1.0
     wedge_noise_sigmas: float = 2.0
     wedge_range_noise: float = 0.003
+    radius_slack: float = 1.25  # a fitted round obstacle is kept up to this times max_radius (see below)
 
 
 DEFAULT_ARC_FIT = ArcFitParams()
@@ -134,7 +140,8 @@ def _arc_circle(points: FloatArray, viewpoint: FloatArray, max_radius: float, ar
     if len(points) < arc.min_points:
         return None
     c, r, rms = fit_arc_circle(points, arc.max_iterations)
-    if not (math.isfinite(r) and r <= max_radius and rms <= arc.max_rms and rms <= arc.max_rms_ratio * r):
+    if not (math.isfinite(r) and r <= arc.radius_slack * max_radius and rms <= arc.max_rms
+            and rms <= arc.max_rms_ratio * r):
         return None
     # convex towards the viewer: the centre lies beyond the arc, and the arc faces the viewer
     to_view = viewpoint - c
@@ -150,7 +157,7 @@ def _arc_circle(points: FloatArray, viewpoint: FloatArray, max_radius: float, ar
     if facing < 0.5 * float(np.hypot(*to_view)):
         return None
     cover = max(r, float(np.max(np.hypot(*rel.T))))
-    return (c, cover) if cover <= max_radius else None
+    return (c, cover) if cover <= arc.radius_slack * max_radius else None
 
 
 def _wedge_circle(points: FloatArray, viewpoint: FloatArray, max_radius: float, arc: ArcFitParams) -> tuple[FloatArray, float] | None:
@@ -186,7 +193,7 @@ def _wedge_circle(points: FloatArray, viewpoint: FloatArray, max_radius: float, 
     use = inner if inner.sum() >= 3 else np.ones(len(b), dtype=bool)
     D = float(g[use] @ rng[use]) / float(g[use] @ g[use])
     r = D * s
-    if not (math.isfinite(r) and 0.0 < r <= max_radius):
+    if not (math.isfinite(r) and 0.0 < r <= arc.radius_slack * max_radius):
         return None
     resid = rng - D * g
     rms = float(np.sqrt(np.mean(resid[use] ** 2)))
@@ -209,7 +216,7 @@ def _wedge_circle(points: FloatArray, viewpoint: FloatArray, max_radius: float, 
             return None
     c = viewpoint + D * np.array([math.cos(bis), math.sin(bis)])
     cover = max(r, float(np.max(np.hypot(*(points - c).T))))
-    return (c, cover) if cover <= max_radius else None
+    return (c, cover) if cover <= arc.radius_slack * max_radius else None
 
 
 def _fit_cluster(

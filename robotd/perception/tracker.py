@@ -74,6 +74,10 @@ class TrackerParams(BaseModel):
         0.15, gt=0, le=10, description="a detection whose radius differs from its track's by more than this gives no "
         "velocity [m]: another fit of the same obstacle (a whole arc vs a visible half) moves its centre, not the obstacle",
     )
+    cover_tolerance: float = Field(
+        0.25, ge=0, le=5, description="a detection smaller than its track by more than velocity_size_jump that lies "
+        "within the track's circle grown by this is a partial view of it (see partial) [m]",
+    )
     max_tracks: int = Field(256, ge=1, le=4096, description="tracks kept at most (the least recently seen go first)")
     hint_max_age: float = Field(
         1.0, gt=0, le=10, description="a velocity hint (e.g. an ultrasonic range rate) is reported this long [s]"
@@ -198,6 +202,9 @@ class ObstacleTracker:
         det_for_track, track_for_det = self._associate(c, r, part)
         matched = det_for_track >= 0
         if matched.any():
+            part = part.copy()
+            part[det_for_track[matched]] |= self._inside(np.flatnonzero(matched), c[det_for_track[matched]],
+                                                         r[det_for_track[matched]])
             self._correct(np.flatnonzero(matched), c[det_for_track[matched]], r[det_for_track[matched]],
                           obs_vel[det_for_track[matched]], t, part[det_for_track[matched]])
             rows = np.flatnonzero(matched)
@@ -323,6 +330,15 @@ class ObstacleTracker:
         self._misses[idx] = 0
         self._last_seen[idx] = t
         self._confirmed[idx] |= self._hits[idx] >= self.params.confirm_hits
+
+    def _inside(self, idx: np.ndarray, z: FloatArray, zr: FloatArray) -> BoolArray:
+        """(m,) True where a detection is much smaller than its track and inside it (a view of part
+        of the obstacle: the visible half's enclosing circle, an ultrasonic arc's piece)."""
+        pr = self.params
+        dist = np.hypot(z[:, 0] - self._pos[idx, 0], z[:, 1] - self._pos[idx, 1])
+        inside = (zr < self._radius[idx] - pr.velocity_size_jump) & (dist + zr <= self._radius[idx] + pr.cover_tolerance)
+        self.stats["covered_detections"] += int(inside.sum())
+        return np.asarray(inside, dtype=bool)
 
     def _cover(self, idx: np.ndarray, z: FloatArray, zr: FloatArray, t: float) -> None:
         """Partial detections: move each track just far enough that its circle covers the piece
