@@ -266,7 +266,8 @@ def fit_circles(
     max_circle_radius: larger clusters are split until every circle is at most this big [m]
     (a single cluster smaller than it stays one circle).
     viewpoint: optional (2,) sensor position [m] in the same frame; enables the arc fit for the
-    near sides of round obstacles.
+    near sides of round obstacles. A fitted round obstacle's circle may be up to
+    arc_fit.radius_slack times max_circle_radius (its own size, not a piece of a split cluster).
     Returns (centres (K,2) [m], radii (K,) [m]); every input point lies inside some circle.
     """
     p = np.asarray(points, dtype=np.float64)

@@ -341,12 +341,17 @@ class ObstacleTracker:
         return np.asarray(inside, dtype=bool)
 
     def _cover(self, idx: np.ndarray, z: FloatArray, zr: FloatArray, t: float) -> None:
-        """Partial detections: move each track just far enough that its circle covers the piece
-        (radius unchanged unless the piece is larger); count a hit; no velocity information."""
+        """Partial detections: move each track just far enough that its circle, grown by
+        cover_tolerance, covers the piece (radius unchanged unless the piece is larger); count a
+        hit; no velocity information."""
         d = z - self._pos[idx]
         dist = np.hypot(d[:, 0], d[:, 1])
         self._radius[idx] = np.maximum(self._radius[idx], zr)
-        excess = np.maximum(dist + zr - self._radius[idx], 0.0)
+        # only what lies beyond the track by more than cover_tolerance moves it: a piece's circle
+        # (the visible half's chord circle, a cut cluster) bulges a little beyond the obstacle, and
+        # moving the track by that bulge every other cycle, unknown to the filter, ratchets up a
+        # velocity that is not there
+        excess = np.maximum(dist + zr - self._radius[idx] - self.params.cover_tolerance, 0.0)
         unit = d / np.maximum(dist, 1e-9)[:, None]
         self._pos[idx] += unit * excess[:, None]
         self._hits[idx] += 1

@@ -136,4 +136,21 @@ def test_every_point_is_covered_and_no_circle_is_too_big(pts, cluster_distance, 
     centres, radii = fit_circles(pts, cluster_distance=cluster_distance, max_circle_radius=max_r, viewpoint=vp)
     assert centres.shape == (len(radii), 2)
     assert covered(pts, centres, radii, tol=1e-7)
-    assert (radii <= max_r + 1e-7).all()
+    # a fitted round obstacle keeps its own size up to radius_slack x max_r; split pieces stay within max_r
+    limit = ArcFitParams().radius_slack * max_r if use_viewpoint else max_r
+    assert (radii <= limit + 1e-7).all()
+
+
+def test_a_round_obstacle_a_bit_larger_than_max_radius_keeps_its_arc_fit():
+    """moving_crossing's r = 0.8 m crosser against the default max_circle_radius 0.8: the arc fit
+    must not flip, frame by frame, to the enclosing circle of the visible half (smaller, its centre
+    towards the viewer): the tracker would read that flip as a sideways velocity."""
+    viewpoint = np.array([0.0, 0.0])
+    centre = np.array([2.0, 0.5])
+    for r, seed in ((0.8, 1), (0.82, 2), (0.85, 3)):
+        towards = math.atan2(-centre[1], -centre[0])
+        arc = ring(centre, r, n=40, a0=towards - 1.2, a1=towards + 1.2, noise=0.005, seed=seed)
+        c, radii = fit_circles(arc, cluster_distance=0.3, max_circle_radius=0.8, viewpoint=viewpoint)
+        assert len(radii) == 1
+        assert np.linalg.norm(c[0] - centre) < 0.12, r  # the visible half's enclosing circle: 0.29 m off
+        assert abs(radii[0] - r) < 0.1, r

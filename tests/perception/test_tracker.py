@@ -252,3 +252,20 @@ def test_a_track_seen_moving_stays_moving_until_its_speed_drops() -> None:
     for k in range(60, 120):
         out = tr.update(k * DT, [stop], [0.5], everywhere)
     assert np.all(out.velocity[0] == 0.0)
+
+
+def test_a_much_smaller_detection_inside_a_track_is_a_partial_view() -> None:
+    # a 0.8 m obstacle, then a fit of only its visible half (0.55 m, centre 0.3 m towards the
+    # viewer) on alternate cycles: the track neither shrinks nor jumps nor picks up a velocity
+    tr = ObstacleTracker()
+    centre = np.array([3.0, 0.0])
+    for k in range(20):
+        tr.update(k * DT, [centre], [0.8], everywhere)
+    for k in range(20, 60):
+        half = k % 2 == 1
+        out = tr.update(k * DT, [centre - [0.3, 0.0]] if half else [centre], [0.55 if half else 0.8], everywhere)
+    assert len(out) == 1
+    assert float(out.semi_axes[0, 0]) == pytest.approx(0.8, abs=0.02)
+    assert out.center[0] == pytest.approx(centre, abs=0.03)
+    assert np.all(out.velocity[0] == 0.0)
+    assert tr.stats["covered_detections"] == 20
