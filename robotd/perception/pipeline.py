@@ -243,7 +243,10 @@ class PerceptionPipeline:
         partial = np.zeros(radii.shape[0], dtype=bool)
         if cam is not None:
             whole, owner = self._whole_clusters(cam, cam_centres)
-            cut = self._cut_clusters(cam, edge, owner, cam_centres)
+            # only a whole cluster (one circle) cut by the view's edge is a partial view of one
+            # obstacle; the pieces of a split cluster (a wall, which nearly always runs out of the
+            # picture) keep their position-only update, or their tracks would only ever grow
+            cut = self._cut_clusters(cam, edge, owner, cam_centres) & whole
             partial[: cam_radii.shape[0]] = cut
             observe_velocity[: cam_radii.shape[0]] = whole & ~cut
             hints[: cam_radii.shape[0]] = _share_within(hints[: cam_radii.shape[0]], owner)

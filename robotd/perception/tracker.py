@@ -203,8 +203,9 @@ class ObstacleTracker:
         matched = det_for_track >= 0
         if matched.any():
             part = part.copy()
-            part[det_for_track[matched]] |= self._inside(np.flatnonzero(matched), c[det_for_track[matched]],
-                                                         r[det_for_track[matched]])
+            rows, dets = np.flatnonzero(matched), det_for_track[matched]
+            view = obs_vel[dets]  # whole clusters only: arcs and a split cluster's pieces keep their update
+            part[dets[view]] |= self._inside(rows[view], c[dets[view]], r[dets[view]])
             self._correct(np.flatnonzero(matched), c[det_for_track[matched]], r[det_for_track[matched]],
                           obs_vel[det_for_track[matched]], t, part[det_for_track[matched]])
             rows = np.flatnonzero(matched)
