@@ -74,6 +74,10 @@ class TrackerParams(BaseModel):
         0.15, gt=0, le=10, description="a detection whose radius differs from its track's by more than this gives no "
         "velocity [m]: another fit of the same obstacle (a whole arc vs a visible half) moves its centre, not the obstacle",
     )
+    keep_moving: bool = Field(
+        False, description="a track once reported moving keeps its filtered velocity while that is >= static_speed "
+        "(off by default: env3 in sensors mode timed out with it on, not yet understood)",
+    )
     cover_tolerance: float = Field(
         0.25, ge=0, le=5, description="a detection smaller than its track by more than velocity_size_jump that lies "
         "within the track's circle grown by this is a partial view of it (see partial) [m]",
@@ -365,7 +369,7 @@ class ObstacleTracker:
         """A track seen moving (significant velocity) stays moving while its filtered speed is at
         least static_speed: evidence that it stopped is a slow estimate, not an uncertain one."""
         speed = np.hypot(self._vel[:, 0], self._vel[:, 1])
-        self._moving = (self._moving | self._significant()) & (speed >= self.params.static_speed)
+        self._moving = (self._moving | self._significant()) & (speed >= self.params.static_speed) & self.params.keep_moving
 
     def _significant(self) -> BoolArray:
         pr = self.params

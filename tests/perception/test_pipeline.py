@@ -268,7 +268,7 @@ def test_a_crosser_cut_by_the_image_edge_keeps_its_size_place_and_velocity() -> 
     # a 0.8 m crosser seen whole while it approaches, then only the sliver of it left inside the
     # view's edge (the camera flags those contacts): the sliver's small circle must not become
     # the obstacle, nor stop it
-    pp = pipeline()
+    pp = pipeline(tracker=TrackerParams(keep_moving=True))
     v = np.array([0.0, -0.4])
     start = np.array([3.0, 2.0])
     view = (0.25, 0.0)

@@ -218,7 +218,7 @@ def test_negative_margin_is_refused() -> None:
 def test_a_piece_cut_by_the_view_edge_neither_shrinks_nor_drags_a_track() -> None:
     # a 0.8 m crosser seen whole, then only a small piece of its near side (the rest is beyond the
     # image's edge): the piece is covered by the track, which keeps its size and its motion
-    tr = ObstacleTracker()
+    tr = ObstacleTracker(TrackerParams(keep_moving=True))
     v = np.array([0.0, -0.4])
     for k in range(30):
         tr.update(k * DT, [np.array([12.0, 18.0]) + v * k * DT], [0.8], everywhere)
@@ -240,7 +240,7 @@ def test_a_piece_cut_by_the_view_edge_neither_shrinks_nor_drags_a_track() -> Non
 def test_a_track_seen_moving_stays_moving_until_its_speed_drops() -> None:
     # seen moving, then detections that carry no velocity (the filter's uncertainty grows):
     # the velocity stays reported; whole detections of a stopped obstacle bring it to 0
-    tr = ObstacleTracker()
+    tr = ObstacleTracker(TrackerParams(keep_moving=True))
     v = np.array([0.4, 0.0])
     for k in range(30):
         tr.update(k * DT, [np.array([0.0, 0.0]) + v * k * DT], [0.5], everywhere)
