@@ -14,8 +14,8 @@ Velocities: detections flagged `observe_velocity=False` (e.g. circles fitted to 
 which slides along a wall with the robot rather than with the obstacle) correct the position only.
 A velocity is reported only when it is significant: the track has `velocity_min_hits` detections,
 and the speed is at least `static_speed` and at least `velocity_significance` standard deviations
-of its estimate; otherwise the obstacle is reported static (velocity exactly 0). A track once
-reported moving keeps its filtered velocity while that stays at least `static_speed`: evidence
+of its estimate; otherwise the obstacle is reported static (velocity exactly 0). With
+`keep_moving` (off by default) a track once reported moving keeps its filtered velocity while that stays at least `static_speed`: evidence
 that it stopped is a slow estimate, not an uncertain one (a crosser seen only in pieces, or by
 position-only detections, gets no velocity information, and the growing uncertainty alone
 would report it standing while it drives on).
