@@ -14,7 +14,15 @@ Velocities: detections flagged `observe_velocity=False` (e.g. circles fitted to 
 which slides along a wall with the robot rather than with the obstacle) correct the position only.
 A velocity is reported only when it is significant: the track has `velocity_min_hits` detections,
 and the speed is at least `static_speed` and at least `velocity_significance` standard deviations
-of its estimate; otherwise the obstacle is reported static (velocity exactly 0).
+of its estimate; otherwise the obstacle is reported static (velocity exactly 0). With
+`keep_moving` (off by default) a track once reported moving keeps its filtered velocity while that stays at least `static_speed`: evidence
+that it stopped is a slow estimate, not an uncertain one (a crosser seen only in pieces, or by
+position-only detections, gets no velocity information, and the growing uncertainty alone
+would report it standing while it drives on).
+
+Partial detections (`partial`: a camera cluster cut by the edge of the image) are pieces of an
+obstacle whose centre and radius are not the obstacle's: they keep the track alive and move it
+only as far as needed to cover them, never shrink it, and give no velocity.
 
 Units and frames: metres, seconds, m/s, in the world (map/odom) frame of REP-105.
 """
@@ -62,6 +70,18 @@ class TrackerParams(BaseModel):
     velocity_min_hits: int = Field(5, ge=1, le=1000, description="detections before a track's velocity is reported")
     max_speed: float = Field(3.0, gt=0, le=100, description="reported speeds are clamped to this [m/s]")
     radius_gain: float = Field(0.5, gt=0, le=1, description="weight of a new detection's radius")
+    velocity_size_jump: float = Field(
+        0.15, gt=0, le=10, description="a detection whose radius differs from its track's by more than this gives no "
+        "velocity [m]: another fit of the same obstacle (a whole arc vs a visible half) moves its centre, not the obstacle",
+    )
+    keep_moving: bool = Field(
+        False, description="a track once reported moving keeps its filtered velocity while that is >= static_speed "
+        "(off by default: env3 in sensors mode timed out with it on, not yet understood)",
+    )
+    cover_tolerance: float = Field(
+        0.25, ge=0, le=5, description="a detection smaller than its track by more than velocity_size_jump that lies "
+        "within the track's circle grown by this is a partial view of it (see partial) [m]",
+    )
     max_tracks: int = Field(256, ge=1, le=4096, description="tracks kept at most (the least recently seen go first)")
     hint_max_age: float = Field(
         1.0, gt=0, le=10, description="a velocity hint (e.g. an ultrasonic range rate) is reported this long [s]"
@@ -124,6 +144,8 @@ class ObstacleTracker:
         self._confirmed = np.zeros(n, dtype=bool)
         self._hint = np.full((n, 2), np.nan)
         self._hint_t = np.full(n, -np.inf)
+        self._located_t = np.full(n, -np.inf)
+        self._moving = np.zeros(n, dtype=bool)
 
     def reset(self) -> None:
         """Forget every track (e.g. after the robot was relocalised)."""
@@ -142,6 +164,8 @@ class ObstacleTracker:
         visible: Visibility | None = None,
         observe_velocity: ArrayLike | None = None,
         velocity_hint: ArrayLike | None = None,
+        located: ArrayLike | None = None,
+        partial: ArrayLike | None = None,
     ) -> ObstacleSet:
         """Advance to time t [s] with this cycle's detections and return `obstacles()`.
 
@@ -149,8 +173,14 @@ class ObstacleTracker:
         see this cycle (None: nowhere, so nothing is forgotten except by age); observe_velocity
         (K,) bool, default all True; velocity_hint (K, 2) [m/s], nan rows for none: a velocity
         measured otherwise (e.g. an ultrasonic range rate along its beam), reported for a track
-        whose filtered velocity is not significant, for `hint_max_age` after its last hint. Bad
-        rows (non-finite, negative radius) are dropped and counted in `stats`; a bad or
+        whose filtered velocity is not significant, for `hint_max_age` after its last hint;
+        located (K,) bool, default all False: the detection places the obstacle itself (a camera
+        cluster), not just somewhere on an ultrasonic arc (see `located_tracks`); partial (K,)
+        bool, default all False: the detection is a piece of its obstacle cut by the edge of the
+        sensor's view (a camera cluster at the image's border), so neither its centre nor its
+        radius is the obstacle's: it is associated anywhere within a track's radius (+ gate), it
+        moves the track only as far as needed to cover it, never shrinks it, and gives no
+        velocity. Bad rows (non-finite, negative radius) are dropped and counted in `stats`; a bad or
         backwards time is counted and treated as no elapsed time.
         """
         if not np.isfinite(t):
@@ -166,21 +196,28 @@ class ObstacleTracker:
         except (TypeError, ValueError):
             k = 0
         hint = self._hints(velocity_hint, k)
-        c, r, obs_vel, hint = self._clean(centres, radii, observe_velocity, hint)
+        loc = self._located(located, k)
+        part = self._located(partial, k)
+        c, r, obs_vel, hint, loc, part = self._clean(centres, radii, observe_velocity, hint, loc, part)
         self.stats["cycles"] += 1
         self.stats["detections"] += len(r)
 
         self._predict(dt)
-        det_for_track, track_for_det = self._associate(c, r)
+        det_for_track, track_for_det = self._associate(c, r, part)
         matched = det_for_track >= 0
         if matched.any():
+            part = part.copy()
+            rows, dets = np.flatnonzero(matched), det_for_track[matched]
+            view = obs_vel[dets]  # whole clusters only: arcs and a split cluster's pieces keep their update
+            part[dets[view]] |= self._inside(rows[view], c[dets[view]], r[dets[view]])
             self._correct(np.flatnonzero(matched), c[det_for_track[matched]], r[det_for_track[matched]],
-                          obs_vel[det_for_track[matched]], t)
+                          obs_vel[det_for_track[matched]], t, part[det_for_track[matched]])
             rows = np.flatnonzero(matched)
             h = hint[det_for_track[matched]]
             has = np.isfinite(h).all(axis=1)
             self._hint[rows[has]] = h[has]
             self._hint_t[rows[has]] = t
+            self._located_t[rows[loc[det_for_track[matched]]]] = t
         unmatched = np.flatnonzero(~matched)
         if unmatched.size and visible is not None:
             seen = np.asarray(visible(self._pos[unmatched]), dtype=bool).reshape(-1)
@@ -189,8 +226,22 @@ class ObstacleTracker:
             else:
                 self.stats["bad_visibility"] += 1
         self._forget(t)
-        self._spawn(c[track_for_det < 0], r[track_for_det < 0], t, hint[track_for_det < 0])
+        new = track_for_det < 0
+        self._spawn(c[new], r[new], t, hint[new], loc[new])
+        self._update_moving()
         return self.obstacles()
+
+    def _located(self, located: ArrayLike | None, k: int) -> BoolArray:
+        if located is None:
+            return np.zeros(k, dtype=bool)
+        try:
+            loc = np.asarray(located, dtype=bool).reshape(-1)
+        except (TypeError, ValueError):
+            loc = np.zeros(0, dtype=bool)
+        if loc.shape[0] != k:
+            self.stats["bad_located"] += 1
+            return np.zeros(k, dtype=bool)
+        return loc
 
     def _hints(self, velocity_hint: ArrayLike | None, k: int) -> FloatArray:
         if velocity_hint is None:
@@ -205,8 +256,9 @@ class ObstacleTracker:
         return h
 
     def _clean(
-        self, centres: ArrayLike, radii: ArrayLike, observe_velocity: ArrayLike | None, hint: FloatArray
-    ) -> tuple[FloatArray, FloatArray, BoolArray, FloatArray]:
+        self, centres: ArrayLike, radii: ArrayLike, observe_velocity: ArrayLike | None, hint: FloatArray,
+        loc: BoolArray, part: BoolArray,
+    ) -> tuple[FloatArray, FloatArray, BoolArray, FloatArray, BoolArray, BoolArray]:
         try:
             c = np.asarray(centres, dtype=float).reshape(-1, 2)
             r = np.asarray(radii, dtype=float).reshape(-1)
@@ -215,15 +267,17 @@ class ObstacleTracker:
                 if observe_velocity is None
                 else np.asarray(observe_velocity, dtype=bool).reshape(-1)
             )
-            if c.shape[0] != r.shape[0] or ov.shape[0] != r.shape[0] or hint.shape[0] != r.shape[0]:
+            if (c.shape[0] != r.shape[0] or ov.shape[0] != r.shape[0] or hint.shape[0] != r.shape[0]
+                    or loc.shape[0] != r.shape[0] or part.shape[0] != r.shape[0]):
                 raise ValueError("detection arrays disagree in length")
         except (TypeError, ValueError):
             self.stats["bad_detections"] += 1
-            return np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=bool), np.zeros((0, 2))
+            none = np.zeros(0, dtype=bool)
+            return np.zeros((0, 2)), np.zeros(0), none, np.zeros((0, 2)), none, none
         good = np.isfinite(c).all(axis=1) & np.isfinite(r) & (r >= 0)
         if not good.all():
             self.stats["dropped_detections"] += int((~good).sum())
-        return c[good], r[good], ov[good], hint[good]
+        return c[good], r[good], ov[good], hint[good], loc[good], part[good]
 
     def _predict(self, dt: float) -> None:
         if dt == 0.0 or len(self) == 0:
@@ -234,7 +288,7 @@ class ObstacleTracker:
         q = self.params.acceleration_sigma**2 * np.outer(g, g)
         self._cov = f @ self._cov @ f.T + q
 
-    def _associate(self, c: FloatArray, r: FloatArray) -> tuple[np.ndarray, np.ndarray]:
+    def _associate(self, c: FloatArray, r: FloatArray, part: BoolArray) -> tuple[np.ndarray, np.ndarray]:
         """det_for_track (T,) detection index or -1; track_for_det (K,) track index or -1."""
         n_tracks, n_det = len(self), c.shape[0]
         det_for_track = np.full(n_tracks, -1, dtype=np.intp)
@@ -243,6 +297,7 @@ class ObstacleTracker:
             return det_for_track, track_for_det
         dist = np.hypot(self._pos[:, None, 0] - c[None, :, 0], self._pos[:, None, 1] - c[None, :, 1])
         gate = self.params.gate + self.params.gate_radius_factor * np.minimum(self._radius[:, None], r[None, :])
+        gate = np.where(part[None, :], np.maximum(gate, self.params.gate + self._radius[:, None]), gate)
         allowed = dist <= gate
         rows, cols = linear_sum_assignment(np.where(allowed, dist, _NO_MATCH))
         ok = allowed[rows, cols]
@@ -250,12 +305,21 @@ class ObstacleTracker:
         track_for_det[cols[ok]] = rows[ok]
         return det_for_track, track_for_det
 
-    def _correct(self, idx: np.ndarray, z: FloatArray, zr: FloatArray, obs_vel: BoolArray, t: float) -> None:
+    def _correct(self, idx: np.ndarray, z: FloatArray, zr: FloatArray, obs_vel: BoolArray, t: float,
+                 part: BoolArray) -> None:
+        if part.any():  # a piece cut by the view's edge: cover it, nothing more
+            self._cover(idx[part], z[part], zr[part], t)
+            keep = ~part
+            idx, z, zr, obs_vel = idx[keep], z[keep], zr[keep], obs_vel[keep]
+            if idx.size == 0:
+                return
         p = self._cov[idx]  # (m, 2, 2)
         rvar = self.params.measurement_sigma**2
         s = p[:, 0, 0] + rvar
         k0 = p[:, 0, 0] / s
-        k1 = np.where(obs_vel, p[:, 1, 0] / s, 0.0)
+        same_fit = np.abs(zr - self._radius[idx]) <= self.params.velocity_size_jump
+        self.stats["size_jumps"] += int((obs_vel & ~same_fit).sum())
+        k1 = np.where(obs_vel & same_fit, p[:, 1, 0] / s, 0.0)
         innov = z - self._pos[idx]
         self._pos[idx] += k0[:, None] * innov
         self._vel[idx] += k1[:, None] * innov
@@ -272,6 +336,49 @@ class ObstacleTracker:
         self._last_seen[idx] = t
         self._confirmed[idx] |= self._hits[idx] >= self.params.confirm_hits
 
+    def _inside(self, idx: np.ndarray, z: FloatArray, zr: FloatArray) -> BoolArray:
+        """(m,) True where a detection is much smaller than its track and inside it (a view of part
+        of the obstacle: the visible half's enclosing circle, an ultrasonic arc's piece)."""
+        pr = self.params
+        dist = np.hypot(z[:, 0] - self._pos[idx, 0], z[:, 1] - self._pos[idx, 1])
+        inside = (zr < self._radius[idx] - pr.velocity_size_jump) & (dist + zr <= self._radius[idx] + pr.cover_tolerance)
+        self.stats["covered_detections"] += int(inside.sum())
+        return np.asarray(inside, dtype=bool)
+
+    def _cover(self, idx: np.ndarray, z: FloatArray, zr: FloatArray, t: float) -> None:
+        """Partial detections: move each track just far enough that its circle, grown by
+        cover_tolerance, covers the piece (radius unchanged unless the piece is larger); count a
+        hit; no velocity information."""
+        d = z - self._pos[idx]
+        dist = np.hypot(d[:, 0], d[:, 1])
+        self._radius[idx] = np.maximum(self._radius[idx], zr)
+        # only what lies beyond the track by more than cover_tolerance moves it: a piece's circle
+        # (the visible half's chord circle, a cut cluster) bulges a little beyond the obstacle, and
+        # moving the track by that bulge every other cycle, unknown to the filter, ratchets up a
+        # velocity that is not there
+        excess = np.maximum(dist + zr - self._radius[idx] - self.params.cover_tolerance, 0.0)
+        unit = d / np.maximum(dist, 1e-9)[:, None]
+        self._pos[idx] += unit * excess[:, None]
+        self._hits[idx] += 1
+        self._misses[idx] = 0
+        self._last_seen[idx] = t
+        self._confirmed[idx] |= self._hits[idx] >= self.params.confirm_hits
+        self.stats["partial_detections"] += int(idx.size)
+
+    def _update_moving(self) -> None:
+        """A track seen moving (significant velocity) stays moving while its filtered speed is at
+        least static_speed: evidence that it stopped is a slow estimate, not an uncertain one."""
+        speed = np.hypot(self._vel[:, 0], self._vel[:, 1])
+        self._moving = (self._moving | self._significant()) & (speed >= self.params.static_speed) & self.params.keep_moving
+
+    def _significant(self) -> BoolArray:
+        pr = self.params
+        speed = np.hypot(self._vel[:, 0], self._vel[:, 1])
+        sigma = np.sqrt(np.maximum(self._cov[:, 1, 1], 0.0))
+        return np.asarray(
+            (speed >= pr.static_speed) & (speed >= pr.velocity_significance * sigma) & (speed > 0)
+            & (self._hits >= pr.velocity_min_hits), dtype=bool)
+
     def _forget(self, t: float) -> None:
         pr = self.params
         age = t - self._last_seen
@@ -286,7 +393,7 @@ class ObstacleTracker:
             self.stats["dropped_tentative"] += int((drop & ~self._confirmed).sum())
             self._keep(np.flatnonzero(~drop))
 
-    def _spawn(self, c: FloatArray, r: FloatArray, t: float, hint: FloatArray) -> None:
+    def _spawn(self, c: FloatArray, r: FloatArray, t: float, hint: FloatArray, loc: BoolArray) -> None:
         n = c.shape[0]
         if n == 0:
             return
@@ -308,6 +415,8 @@ class ObstacleTracker:
         has: BoolArray = np.asarray(np.isfinite(hint).all(axis=1), dtype=bool)
         self._hint = np.concatenate([self._hint, np.where(has[:, None], hint, np.nan)])
         self._hint_t = np.concatenate([self._hint_t, np.where(has, t, -np.inf)])
+        self._located_t = np.concatenate([self._located_t, np.where(loc, t, -np.inf)])
+        self._moving = np.concatenate([self._moving, np.zeros(n, dtype=bool)])
         self.stats["spawned"] += n
         if len(self) > pr.max_tracks:
             self.stats["track_overflow"] += len(self) - pr.max_tracks
@@ -316,7 +425,7 @@ class ObstacleTracker:
 
     def _keep(self, idx: np.ndarray) -> None:
         for name in ("_id", "_pos", "_vel", "_cov", "_radius", "_hits", "_misses", "_last_seen", "_confirmed",
-                     "_hint", "_hint_t"):
+                     "_hint", "_hint_t", "_located_t", "_moving"):
             setattr(self, name, getattr(self, name)[idx])
 
     # ---------------------------------------------------------------- output
@@ -324,13 +433,7 @@ class ObstacleTracker:
         """(T,) velocities as reported [m/s]: 0 unless significant, clamped to max_speed."""
         pr = self.params
         speed = np.hypot(self._vel[:, 0], self._vel[:, 1])
-        sigma = np.sqrt(np.maximum(self._cov[:, 1, 1], 0.0))
-        significant = (
-            (speed >= pr.static_speed)
-            & (speed >= pr.velocity_significance * sigma)
-            & (speed > 0)
-            & (self._hits >= pr.velocity_min_hits)
-        )
+        significant = self._significant() | (self._moving & (speed >= pr.static_speed))
         scale = np.where(significant, np.minimum(1.0, pr.max_speed / np.where(speed > 0, speed, 1.0)), 0.0)
         out = self._vel * scale[:, None]
         now = -np.inf if self._t is None else self._t
@@ -368,6 +471,18 @@ class ObstacleTracker:
             )
             for i in range(len(self))
         ]
+
+    def located_tracks(self, max_age: float) -> tuple[FloatArray, FloatArray]:
+        """Confirmed tracks reported static whose place a locating detection (a camera cluster,
+        see `update(located=...)`) confirmed within the last max_age [s]: centres (L, 2) [m] at
+        the last update's time, world frame, and radii (L,) [m] (no margin). What a range sensor
+        whose cone holds one of these centres must echo (the obstacle's surface lies between the
+        sensor and its centre)."""
+        if self._t is None or len(self) == 0:
+            return np.zeros((0, 2)), np.zeros(0)
+        still = ~np.any(self.reported_velocity() != 0.0, axis=1)
+        keep = self._confirmed & still & (self._t - self._located_t <= max_age)
+        return self._pos[keep].copy(), self._radius[keep].copy()
 
     def velocity_estimates(self) -> FloatArray:
         """(T,) the filters' raw velocity estimates [m/s], before significance gating."""
