@@ -133,6 +133,10 @@ class PerceptionParams(BaseModel):
     range_rate_max_step: float = Field(
         0.3, gt=0, le=4, description="an echo that moves more than this between readings starts a new history [m]"
     )
+    range_rate_max_turn: float = Field(
+        0.05, gt=0, le=math.pi, description="a sensor that turned more than this since the first echo of its history "
+        "starts a new one [rad]: turning sweeps the cone over a surface, whose range then changes without motion",
+    )
     tracker: TrackerParams = TrackerParams()
 
 
@@ -374,9 +378,10 @@ class PerceptionPipeline:
             if not echo[i]:
                 hist.clear()
                 continue
-            sample = (float(t), float(ranges[i]), float(poses[i, 0]), float(poses[i, 1]))
+            sample = (float(t), float(ranges[i]), float(poses[i, 0]), float(poses[i, 1]), float(poses[i, 2]))
             if hist and (abs(hist[-1][1] - sample[1]) > p.range_rate_max_step or t - hist[-1][0] > 0.5
-                         or t <= hist[-1][0]):
+                         or t <= hist[-1][0]
+                         or abs(math.remainder(sample[4] - hist[0][4], math.tau)) > p.range_rate_max_turn):
                 hist.clear()
             hist.append(sample)
             del hist[: -p.range_rate_samples]

@@ -49,6 +49,17 @@ def test_driving_at_a_static_obstacle_gives_it_no_velocity() -> None:
     assert len(out) > 0 and np.all(out.velocity == 0.0)
 
 
+def test_turning_in_place_towards_a_wall_gives_it_no_velocity() -> None:
+    # turning at 1 rad/s sweeps front_left's cone along an oblique wall: its range falls by 0.05 m
+    # a cycle without any motion of the wall or the robot (the slow drive in front of the disc of
+    # the daemon's short field read walls as approaching at 0.4-1.8 m/s this way)
+    pp = pipeline()
+    for k in range(15):
+        out = pp.update(k * DT, [0.0, 0.0, 1.0 * k * DT], {**NONE, "front_left": 2.0 - 0.05 * k})
+    assert len(out) > 0 and np.all(out.velocity == 0.0)
+    assert pp.stats["range_rate_hints"] == 0
+
+
 def test_a_receding_surface_gives_no_hint() -> None:
     pp = pipeline()
     for k in range(10):
