@@ -42,7 +42,7 @@ description = "a 9 m x 6 m field, one round obstacle between start and goal"
 world = { width = 9.0, height = 6.0 }
 start = { x = 1.2, y = 3.0, yaw = 0.0 }
 goal = { x = 7.5, y = 3.0, tolerance = 0.3 }
-time_limit = 150.0
+time_limit = 60.0
 
 [[obstacles]]
 shape = "circle"

@@ -10,7 +10,7 @@ from robotd.service.recorder import iter_recording
 from tests.service.conftest import free_port
 from tests.service.daemon_support import SHORT_FIELD, Observer, RunningDaemon, scenario_file, sim_config
 
-pytestmark = pytest.mark.timeout(260)
+pytestmark = pytest.mark.timeout(180)
 
 
 def test_daemon_reaches_the_goal_in_the_simulator_and_publishes_telemetry(tmp_path) -> None:
@@ -20,14 +20,7 @@ def test_daemon_reaches_the_goal_in_the_simulator_and_publishes_telemetry(tmp_pa
     with RunningDaemon(cfg, until_goal=True, record=record) as rd:
         obs = Observer(port, cfg.robot_id)
         try:
-            # The 6.3 m drive took 45-60+ s with camera and sensors after this stop's merges (many
-            # "turning onto the path" and "evading" cycles in front of the disc): a regression noted
-            # in the issue notes; the scenario's limit (150 s) leaves room for it. Bisected (the
-            # sensors-mode bench on this field, 17-20 s before): first bad commit 6583e3f, perception's
-            # range-rate hints given to every circle touching an echo and shared by a camera
-            # cluster's pieces: static walls and the disc get 0.4-1.8 m/s towards the robot, so no
-            # command is admissible. Back to 60 s once perception stops that (17 s without hints).
-            assert rd.finished.wait(170), "no verdict within 170 s"
+            assert rd.finished.wait(120), "no verdict within 120 s"
         finally:
             obs.close()
     assert rd.error is None, rd.error
