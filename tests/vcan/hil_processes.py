@@ -13,6 +13,7 @@ import dataclasses
 import json
 import os
 import re
+import secrets
 import signal
 import socket
 import subprocess
@@ -146,7 +147,7 @@ def render_robotd_config(
     channel: str,
     link_dir: Path,
     zenoh_listen: str,
-    zenoh_connect: str,
+    zenoh_credentials: Path,
     rates: BenchRates,
     extra: str = "",
 ) -> Path:
@@ -157,7 +158,7 @@ def render_robotd_config(
         "@CHANNEL@": channel,
         "@LINK_DIR@": str(link_dir),
         "@ZENOH_LISTEN@": zenoh_listen,
-        "@ZENOH_CONNECT@": zenoh_connect,
+        "@ZENOH_CREDENTIALS@": str(zenoh_credentials),
         "@RATE_HZ@": f"{rates.control_rate_hz:g}",
         "@HEARTBEAT_TIMEOUT@": f"{rates.heartbeat_timeout:g}",
         "@MAX_LATENESS@": f"{rates.max_lateness:g}",
@@ -171,6 +172,28 @@ def render_robotd_config(
         extra = (extra + "\n" if extra else "") + rates.limits.planning_toml()
     path.write_text(text + ("\n" + extra if extra else ""), encoding="utf-8")
     return path
+
+
+OPERATOR = "operator"  # the one user of the bench's zenoh login (robotd-vcan.toml.in's [zenoh.acl] operators)
+
+
+@dataclass(frozen=True)
+class Login:
+    """The bench's zenoh login: robotd's dictionary file (`path`, "user:password" lines) and the
+    operator's credentials the test session presents."""
+
+    path: Path
+    user: str
+    password: str
+
+
+def write_credentials(path: Path) -> Login:
+    """A fresh credentials file for robotd's [zenoh.auth] dictionary_file: one operator with a
+    random password (0600, as robotd's own files)."""
+    password = secrets.token_hex(16)
+    path.write_text(f"{OPERATOR}:{password}\n", encoding="utf-8")
+    path.chmod(0o600)
+    return Login(path, OPERATOR, password)
 
 
 def planning_choice() -> str:

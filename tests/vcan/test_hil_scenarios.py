@@ -52,6 +52,7 @@ from .hil_processes import (
     rates_choice,
     render_robotd_config,
     scenario_at,
+    write_credentials,
 )
 from .zenoh_watch import ZenohWatch, component
 
@@ -219,7 +220,8 @@ def _planning_for(tmp: Path, channel: str, rates: BenchRates) -> Any:
     """The [planning] robotd will run with `rates` (the bench's planning choice and speed limits)."""
     config = render_robotd_config(tmp / f"planning-{rates.control_rate_hz:g}hz.toml", channel=channel,
                                   link_dir=tmp / "sensors", zenoh_listen="tcp/127.0.0.1:7447",
-                                  zenoh_connect="tcp/127.0.0.1:7448", rates=rates, extra=planning_toml())
+                                  zenoh_credentials=write_credentials(tmp / "zenoh-credentials.txt").path,
+                                  rates=rates, extra=planning_toml())
     return load_config(config).planning
 
 
@@ -273,14 +275,16 @@ def calibration(request: pytest.FixtureRequest, vcan_channel: str, tmp_path_fact
 def bench(vcan_channel: str, tmp_path_factory: pytest.TempPathFactory, hil_out: Path, hil_where: str,
           calibration: Calibration) -> Iterator[Bench]:
     tmp = tmp_path_factory.mktemp("hil-faults")
-    watch = ZenohWatch("hil", free_port())
+    login = write_credentials(tmp / "zenoh-credentials.txt")
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    watch = ZenohWatch("hil", endpoint, login.user, login.password)
     rates = calibration.rates
     config = render_robotd_config(
         tmp / "robotd.toml",
         channel=vcan_channel,
         link_dir=tmp / "sensors",
-        zenoh_listen=f"tcp/127.0.0.1:{free_port()}",
-        zenoh_connect=watch.endpoint,
+        zenoh_listen=endpoint,
+        zenoh_credentials=login.path,
         rates=rates,
         extra=planning_toml(),
     )

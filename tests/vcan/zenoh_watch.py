@@ -1,7 +1,8 @@
-"""The test's window on robotd: a zenoh peer session on 127.0.0.1 that robotd connects to.
+"""The test's window on robotd: a zenoh peer session on 127.0.0.1 that connects to robotd and
+logs in as an operator (robotd's [zenoh.auth] and [zenoh.acl], as on a robot).
 
-The session listens before robotd starts (robotd's ``[zenoh] connect`` names it), so it sees
-every message from robotd's first event on: it keeps everything under ``robot/<id>/**`` with
+The session is opened before robotd starts and retries until robotd listens, so it sees robotd's
+messages from its first seconds on (robotd's "ready" comes much later): it keeps everything under ``robot/<id>/**`` with
 the time it arrived, and sends operator commands through robotd's real command path
 (`robotd.service.zenoh_link.send_command`). Waits are bounds for a slow VM, not speed checks.
 """
@@ -29,15 +30,20 @@ class Received:
 
 
 class ZenohWatch:
-    """Peer session listening on tcp/127.0.0.1:`port`, subscribed to robot/`robot_id`/**."""
+    """Peer session connecting to robotd's `endpoint` (tcp/127.0.0.1:PORT), logged in as `user`
+    with `password` (robotd's [zenoh.auth]: the ACL lets its operators send commands), subscribed
+    to robot/`robot_id`/**. It can be opened before robotd listens: a peer retries its connect
+    endpoints (zenoh's default: every 1 s, backing off to 4 s) until robotd is there."""
 
-    def __init__(self, robot_id: str, port: int) -> None:
+    def __init__(self, robot_id: str, endpoint: str, user: str, password: str) -> None:
         self.robot_id = robot_id
-        self.endpoint = f"tcp/127.0.0.1:{port}"
+        self.endpoint = endpoint
         conf = zenoh.Config()
         conf.insert_json5("mode", json.dumps("peer"))
-        conf.insert_json5("listen/endpoints", json.dumps([self.endpoint]))
+        conf.insert_json5("listen/endpoints", "[]")
+        conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
         conf.insert_json5("scouting/multicast/enabled", "false")
+        conf.insert_json5("transport/auth/usrpwd", json.dumps({"user": user, "password": password}))
         self._prefix = f"robot/{robot_id}/"
         self._messages: list[Received] = []
         self._cond = threading.Condition()
