@@ -77,6 +77,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the axes' watchdog, as ODrive's axis.config.watchdog_timeout (default 0.5 s; 0: off)")
     p.add_argument("--tick-period", type=float, default=0.01, metavar="S",
                    help="the twin's one clock: the ODrive twin's tick, which steps the world (default 0.01 s; at most 0.05)")
+    p.add_argument("--ultrasonic-rate", type=float, default=10.0, metavar="HZ",
+                   help="frames per second per ultrasonic sensor (default 10, the A02YYUW's ~10 Hz; at most 50)")
     p.add_argument("--ports-file", metavar="FILE",
                    help="also write the ports document as JSON to FILE (atomically; removed on exit)")
     p.add_argument("--link-dir", metavar="DIR",
@@ -104,6 +106,7 @@ def _config_from(args: argparse.Namespace) -> SimRigConfig:
         "encoder_period": args.encoder_period,
         "axis_watchdog": args.axis_watchdog,
         "tick_period": args.tick_period,
+        "ultrasonic_rate_hz": args.ultrasonic_rate,
     }
     try:
         return SimRigConfig(**sections, **options)

@@ -155,6 +155,7 @@ def test_heartbeat_encoder_and_watchdog_periods_shape_the_twin() -> None:
         (["--scenario", "env1", "--fault", "serial_stop:rear"], 2, "no ultrasonic sensor 'rear'"),
         (["--scenario", "env1", "--camera-fps", "500"], 2, "--camera-fps"),
         (["--scenario", "env1", "--heartbeat-period", "0"], 2, "--heartbeat-period"),
+        (["--scenario", "env1", "--ultrasonic-rate", "0"], 2, "--ultrasonic-rate"),
         (["--scenario", "env1", "--can-interface", "socketcan", "--can-channel", "nosuchcan0"], 1, "cannot start"),
         (["--scenario", "env1", "--can-interface", "nosuchinterface"], 1, "cannot start"),
     ],
@@ -179,3 +180,11 @@ def test_bad_duration_is_a_usage_error(capsys: pytest.CaptureFixture[str]) -> No
         main(["--scenario", "env1", "--duration", "-1"])
     assert exit_info.value.code == 2
     assert "--duration must be > 0" in capsys.readouterr().err
+
+
+def test_the_ultrasonic_rate_shapes_the_sensor_twin() -> None:
+    args = build_parser().parse_args(["--scenario", "env1", "--ultrasonic-rate", "4",
+                                      "--can-interface", "virtual", "--can-channel", "cli-sonar", "--no-camera"])
+    config = _config_from(args)
+    assert config.ultrasonic_rate_hz == 4.0
+    assert _config_from(build_parser().parse_args(["--scenario", "env1"])).ultrasonic_rate_hz == 10.0  # the A02YYUW's

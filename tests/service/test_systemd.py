@@ -246,3 +246,13 @@ def test_example_robot_config_uses_the_udev_names() -> None:
     text = (SYSTEMD_DIR.parent / "examples" / "robot.toml").read_text()
     for name in ("us_front_left", "us_front_right", "us_left", "us_right", "camera"):
         assert f'"/dev/robotd/{name}"' in text, name
+
+
+def test_the_control_loop_runs_real_time_below_the_twin_and_its_children_do_not() -> None:
+    """robotd's main thread (the control loop) SCHED_FIFO, what it creates (zenoh threads, the
+    planner worker) normal again (reset on fork); the bench twin above it (docs/service.md)."""
+    robotd = dict(_unit("robotd.service")["Service"])
+    twin = dict(_unit("firmware-sim.service")["Service"])
+    assert robotd["CPUSchedulingPolicy"] == "fifo" and robotd["CPUSchedulingResetOnFork"] == "yes"
+    assert twin["CPUSchedulingPolicy"] == "fifo"
+    assert 1 <= int(robotd["CPUSchedulingPriority"]) < int(twin["CPUSchedulingPriority"]) < 50  # below irq threads

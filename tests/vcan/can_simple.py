@@ -13,6 +13,7 @@ how fast the test process runs.
 from __future__ import annotations
 
 import math
+import socket
 import struct
 import threading
 import time
@@ -108,6 +109,27 @@ def rate_hz(frames: list[Frame]) -> float:
     return (len(frames) - 1) / (frames[-1].t - frames[0].t)
 
 
+#: the tap's socket receive buffer [bytes]: the test process is the bench's lowest priority (it
+#: stands for another computer), and a socket's default ~200 kB (a few hundred frames) overflowed
+#: under the noise scenario's flood while the test process waited for CPU (r6 in docs/hil.md: 56
+#: of 1633 malformed frames never reached the tap)
+TAP_RECEIVE_BUFFER = 16 << 20
+_SO_RCVBUFFORCE = getattr(socket, "SO_RCVBUFFORCE", 33)  # root may exceed net.core.rmem_max
+
+
+def _enlarge_receive_buffer(bus: can.BusABC) -> int:
+    """Set the bus socket's receive buffer to TAP_RECEIVE_BUFFER (forced where allowed); the size the
+    kernel reports afterwards [bytes]."""
+    sock = getattr(bus, "socket", None)
+    if not isinstance(sock, socket.socket):
+        return 0
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, _SO_RCVBUFFORCE, TAP_RECEIVE_BUFFER)
+    except OSError:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, TAP_RECEIVE_BUFFER)
+    return int(sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF))
+
+
 class BusTap:
     """Every frame on the interface, into memory and a candump .log file (python-can's Logger)."""
 
@@ -116,6 +138,7 @@ class BusTap:
         self._frames: list[Frame] = []
         self._cond = threading.Condition()
         self._bus = can.Bus(interface="socketcan", channel=channel)
+        self.receive_buffer = _enlarge_receive_buffer(self._bus)
         self._logger = can.Logger(str(path))
         self._notifier = can.Notifier(self._bus, [self._logger, self._keep])
 

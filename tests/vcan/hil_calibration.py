@@ -58,6 +58,11 @@ WATCHDOG_PERIODS = 5.0
 MIN_TICK, MAX_TICK = 0.01, 0.05  # [s]
 #: safety.ultrasonic.max_age [periods] (at least the shipped 0.5 s): the readers run between cycles
 SENSOR_AGE_PERIODS = 2.0
+#: the twin's sonar frames per control period, within 4-10 Hz: the A02YYUW's ~10 Hz are ray casts
+#: and pty writes a slow computer's loop reads only once per period; 4 Hz keeps a frame well within
+#: the perception's hold_max_age (0.5 s) and the max_age above
+SONAR_FRAMES_PER_PERIOD = 4.0
+MIN_SONAR_HZ, MAX_SONAR_HZ = 4.0, 10.0
 #: control.max_lateness [periods]: a slow computer runs a late cycle rather than skipping it
 MAX_LATENESS = 2.0
 #: how far the robot may drive and turn in one control period; a command acts up to a period
@@ -194,6 +199,7 @@ def rates_for(period: float) -> BenchRates:
         source="calibrated",
         tick_period=round(min(MAX_TICK, max(MIN_TICK, ENCODER_PERIODS * period)), 6),
         sensor_max_age=round(max(0.5, SENSOR_AGE_PERIODS * period), 6),
+        ultrasonic_rate_hz=round(min(MAX_SONAR_HZ, max(MIN_SONAR_HZ, SONAR_FRAMES_PER_PERIOD / period)), 3),
     )
 
 

@@ -14,6 +14,7 @@ import json
 import os
 import re
 import secrets
+import shutil
 import signal
 import socket
 import subprocess
@@ -65,6 +66,44 @@ def child_pids(pid: int) -> list[int]:
     return found
 
 
+_POLICY_NAMES = {0: "other", 1: "fifo", 2: "rr", 3: "batch", 5: "idle", 6: "deadline"}
+
+
+def thread_table(pid: int) -> list[dict[str, Any]]:
+    """Every thread of a process (/proc/PID/task): name, scheduling policy, real-time priority,
+    nice value and the CPU time [s] it used; [] when the process is gone. Where a process's CPU
+    went, and whether the scheduling the bench asked for took effect."""
+    rows = []
+    tick = os.sysconf("SC_CLK_TCK")
+    for task in sorted(Path(f"/proc/{pid}/task").glob("[0-9]*"), key=lambda t: int(t.name)):
+        try:
+            name = (task / "comm").read_text().strip()
+            fields = (task / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        rows.append({"tid": int(task.name), "name": name, "policy": _POLICY_NAMES.get(int(fields[38]), fields[38]),
+                     "rt_priority": int(fields[37]), "nice": int(fields[16]),
+                     "cpu_s": round((int(fields[11]) + int(fields[12])) / tick, 2)})
+    return rows
+
+
+def sched_choice() -> str:
+    """$HIL_SCHED: how the bench orders its processes on the CPUs.
+
+    "rt" (the default where it is allowed: root, `chrt` present): firmware-sim SCHED_FIFO
+    `FirmwareSim.RT_PRIORITY` (every thread: the twin is hardware of its own), robotd's control
+    loop SCHED_FIFO `Robotd.RT_PRIORITY` with reset-on-fork (its other threads - zenoh, the planner
+    pool's manager - and its planner worker process stay normal), the test harness normal: on the
+    robot, systemd/robotd.service gives the loop the same (CPUSchedulingPolicy=fifo,
+    CPUSchedulingResetOnFork=yes). "nice": nice values only (firmware-sim -10, robotd -5), as
+    before; what a non-root native run gets."""
+    default = "rt" if os.geteuid() == 0 and shutil.which("chrt") else "nice"
+    choice = os.environ.get("HIL_SCHED", "") or default
+    if choice not in ("rt", "nice"):
+        raise ValueError(f"HIL_SCHED must be rt or nice, not {choice!r}")
+    return choice
+
+
 def _toml_string_safe(value: str, what: str) -> str:
     if any(c in value for c in '"\\\n'):
         raise ValueError(f"{what} {value!r} cannot go into a TOML basic string unescaped")
@@ -105,6 +144,7 @@ class BenchRates:
     source: str = "native"
     tick_period: float = 0.01  # the twin's clock (firmware-sim --tick-period; its default)
     sensor_max_age: float = 0.5  # safety.ultrasonic.max_age (the shipped 0.5 s)
+    ultrasonic_rate_hz: float = 10.0  # the twin's sonar frames per second (firmware-sim --ultrasonic-rate; the A02YYUW's)
 
     @property
     def control_period(self) -> float:
@@ -116,7 +156,8 @@ class BenchRates:
 
     def firmware_sim_args(self) -> list[str]:
         return ["--heartbeat-period", f"{self.heartbeat_period:g}", "--encoder-period", f"{self.encoder_period:g}",
-                "--axis-watchdog", f"{self.axis_watchdog:g}", "--tick-period", f"{self.tick_period:g}"]
+                "--axis-watchdog", f"{self.axis_watchdog:g}", "--tick-period", f"{self.tick_period:g}",
+                "--ultrasonic-rate", f"{self.ultrasonic_rate_hz:g}"]
 
     def as_dict(self) -> dict[str, Any]:
         out = dataclasses.asdict(self)
@@ -291,10 +332,16 @@ class BenchProcess:
     stdin_pipe: bool = False
     niceness: int = 0  # nice(1) increment; negative needs root (else nice warns and runs it as is)
     env: dict[str, str] = field(default_factory=dict)  # added to this process's environment
+    #: SCHED_FIFO priority (chrt(1); 0: none), and whether the process's threads and children it
+    #: creates start normal again (SCHED_RESET_ON_FORK: only the main thread is real-time)
+    rt_priority: int = 0
+    rt_reset_on_fork: bool = False
 
     def __post_init__(self) -> None:
         env = dict(os.environ, PYTHONUNBUFFERED="1", **self.env)
         argv = ["nice", "-n", str(self.niceness), *self.argv] if self.niceness else self.argv
+        if self.rt_priority:
+            argv = ["chrt", *(["--reset-on-fork"] if self.rt_reset_on_fork else []), "--fifo", str(self.rt_priority), *argv]
         self.process = subprocess.Popen(
             argv,
             cwd=REPO,
@@ -387,15 +434,18 @@ class FirmwareSim(BenchProcess):
     """`firmware-sim` (python -m firmware_sim.cli) on the vcan interface, no camera; its ptys
     published as links in `link_dir` (stable paths for robotd's config, also across restarts).
 
-    It runs at nice -10 (where allowed): on the robot the motor controllers and sensors are
-    hardware of their own whose timing does not depend on the robot computer's load; on one
-    slow machine the twin must not be the part that misses its 10 ms ticks and 100 ms heartbeats.
+    It runs at nice -10 (where allowed) and, with HIL_SCHED=rt (`sched_choice`), SCHED_FIFO above
+    robotd: on the robot the motor controllers and sensors are hardware of their own whose timing
+    does not depend on the robot computer's load; on one slow machine the twin must not be the
+    part that misses its ticks and heartbeats.
     """
 
     NICENESS = -10
+    RT_PRIORITY = 20  # HIL_SCHED=rt: SCHED_FIFO, every thread (its tick, its sensor emission), above robotd
 
     def __init__(self, *, config: Path, scenario: Path, channel: str, link_dir: Path, rates: BenchRates,
                  extra: Sequence[str] = ()) -> None:
+        rt = sched_choice() == "rt"
         super().__init__(
             "firmware-sim",
             [
@@ -405,6 +455,7 @@ class FirmwareSim(BenchProcess):
                 "--no-camera", "--link-dir", str(link_dir), *rates.firmware_sim_args(), *extra,
             ],
             niceness=self.NICENESS,
+            rt_priority=self.RT_PRIORITY if rt else 0,
         )
         self.ports: dict[str, Any] = {}
 
@@ -436,19 +487,24 @@ class Robotd(BenchProcess):
 
     It runs at nice -5 (where allowed): above the test harness (the test process, python-can's
     logger, the noise generator, which on a real bench run on another computer), below the twin
-    (the motor controllers and sensors are hardware of their own on the robot). Its planner
-    worker runs 5 steps nicer than robotd (robotd.planning.plan_runner), i.e. at 0.
+    (the motor controllers and sensors are hardware of their own on the robot). With
+    HIL_SCHED=rt (`sched_choice`) its main thread - the asyncio control loop - is SCHED_FIFO
+    below the twin, with reset-on-fork: its other threads and its planner worker process start
+    normal (the worker then 5 steps nicer, robotd.planning.plan_runner), as
+    systemd/robotd.service runs it on the robot.
     """
 
     NICENESS = -5
+    RT_PRIORITY = 10  # HIL_SCHED=rt: the control loop's thread SCHED_FIFO, below the twin
 
     def __init__(self, *, config: Path, args: Sequence[str] = (), state_dir: Path | None = None) -> None:
         env = {}
         if state_dir is not None:
             state_dir.mkdir(parents=True, exist_ok=True)
             env["STATE_DIRECTORY"] = str(state_dir)
+        rt = sched_choice() == "rt"
         super().__init__("robotd", [sys.executable, "-m", "robotd", "--config", str(config), *args], env=env,
-                         niceness=self.NICENESS)
+                         niceness=self.NICENESS, rt_priority=self.RT_PRIORITY if rt else 0, rt_reset_on_fork=True)
 
     def freeze(self) -> None:
         """SIGSTOP: the whole process stands still, as if its computer hung."""

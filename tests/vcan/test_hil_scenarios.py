@@ -52,6 +52,8 @@ from .hil_processes import (
     rates_choice,
     render_robotd_config,
     scenario_at,
+    sched_choice,
+    thread_table,
     write_credentials,
 )
 from .zenoh_watch import ZenohWatch, component
@@ -178,7 +180,7 @@ class Calibration:
     rates: BenchRates
     samples: list[hil_calibration.SpeedSample]  # the calibration's passes, in order
     planning: str  # $HIL_PLANNING
-    rechecks: dict[str, hil_calibration.SpeedSample] = field(default_factory=dict)  # before each scenario
+    speed_index_s: dict[str, float] = field(default_factory=dict)  # python_loop_seconds before each scenario
 
     @property
     def sample(self) -> hil_calibration.SpeedSample:
@@ -186,7 +188,7 @@ class Calibration:
 
     def properties(self) -> dict[str, Any]:
         """Flat name -> value pairs for the JUnit report."""
-        out: dict[str, Any] = {"hil_rates": self.choice, "hil_planning": self.planning,
+        out: dict[str, Any] = {"hil_rates": self.choice, "hil_planning": self.planning, "hil_sched": sched_choice(),
                                "safety_factor": hil_calibration.SAFETY_FACTOR}
         out.update({f"rates.{k}": v for k, v in _flat(self.rates.as_dict()).items()})
         for i, sample in enumerate(self.samples):
@@ -196,7 +198,7 @@ class Calibration:
     def as_dict(self) -> dict[str, Any]:
         return {"choice": self.choice, "planning": self.planning, "safety_factor": hil_calibration.SAFETY_FACTOR,
                 "rates": self.rates.as_dict(), "samples": [s.as_dict() for s in self.samples],
-                "rechecks": {k: v.as_dict() for k, v in self.rechecks.items()}}
+                "speed_index_s": {k: round(v, 4) for k, v in self.speed_index_s.items()}}
 
 
 def _flat(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -261,10 +263,10 @@ def calibration(request: pytest.FixtureRequest, vcan_channel: str, tmp_path_fact
     for name, value in cal.properties().items():
         record_testsuite_property(name, value)
     limits = rates.limits
-    _say(request.config, f"rates ({choice}, safety factor {hil_calibration.SAFETY_FACTOR:g}): control "
+    _say(request.config, f"rates ({choice}, safety factor {hil_calibration.SAFETY_FACTOR:g}, scheduling {sched_choice()}): control "
          f"{rates.control_rate_hz:g} Hz (period {rates.control_period:g} s), heartbeat {rates.heartbeat_period:g} s "
          f"(timeout {rates.heartbeat_timeout:g} s), encoder {rates.encoder_period:g} s, axis watchdog "
-         f"{rates.axis_watchdog:g} s, max_lateness {rates.max_lateness:g}"
+         f"{rates.axis_watchdog:g} s, max_lateness {rates.max_lateness:g}, sonar {rates.ultrasonic_rate_hz:g} Hz"
          + (f"; v_max {limits.v_max:g} m/s, omega_max {limits.omega_max:g} rad/s, safety_margin {limits.safety_margin:g} m"
             if limits else "; shipped speed limits"))
     (hil_out / f"hil-{hil_where}-{planning_choice()}-calibration.json").write_text(json.dumps(cal.as_dict(), indent=2) + "\n")
@@ -303,6 +305,7 @@ def bench(vcan_channel: str, tmp_path_factory: pytest.TempPathFactory, hil_out: 
         robotd = Robotd(config=config, args=["--json", str(summary_path)], state_dir=tmp / "robotd-state")
         bench = Bench(vcan_channel, tmp, hil_out, prefix, config, Timing.of(config, rates), rates, watch, tap, robotd,
                       sims=[sim])
+        bench.figures["tap_receive_buffer_bytes"] = tap.receive_buffer
         sim.wait_ready()
         watch.wait_for_event("ready", START_TIMEOUT)
         yield bench
@@ -328,26 +331,27 @@ def bench(vcan_channel: str, tmp_path_factory: pytest.TempPathFactory, hil_out: 
 
 @pytest.fixture(autouse=True)
 def scenario_speed(request: pytest.FixtureRequest, calibration: Calibration, record_property: Any) -> Iterator[None]:
-    """Around every scenario: re-measure the step in the test process first (the VM's speed
-    drifts within a run; robotd is idle then), and afterwards record robotd's own step times
-    (from its states over zenoh) and deadline misses (its health counters) during the scenario,
-    as JUnit properties and in the figures. Nothing here is checked: the last scenario checks
-    the whole run against the targets."""
+    """Around every scenario: the VM's speed index first (a fixed pure-Python loop in the test
+    process, ~0.1 s of CPU: the VM's speed drifts within a run), and afterwards robotd's own step
+    times (from its states over zenoh) and deadline misses (its health counters) during the
+    scenario, as JUnit properties and in the figures. Nothing here is checked: the last scenario
+    checks the whole run against the targets. (The full step measurement is no longer repeated
+    here: in the test process, next to the running bench, it took CPU from robotd and measured
+    the test process, not robotd; robotd's own step times are the figure that counts.)"""
     if "bench" not in request.fixturenames:  # the calibration's own test
         yield
         return
     bench: Bench = request.getfixturevalue("bench")
     name = request.node.name.removeprefix("test_")
     assert bench.robotd.running, f"robotd is not running (exit status {bench.robotd.process.poll()})\n{bench.robotd.log_tail()}"
-    recheck = hil_calibration.measure_step(_planning_for(bench.tmp, bench.channel, calibration.rates), steps=15)
-    calibration.rechecks[name] = recheck
+    speed_index_s = hil_calibration.python_loop_seconds()
+    calibration.speed_index_s[name] = speed_index_s
     loop_before = bench.loop_counters()
     mark = bench.watch.mark()
     yield
     period_ms = 1e3 * bench.timing.control_period
     steps = [s["step_ms"] for s in bench.watch.messages("state", mark)]
-    figures: dict[str, Any] = {"recheck_step_ms_p99": round(recheck.step_ms_p99, 2),
-                               "recheck_step_ms_p50": round(recheck.step_ms_p50, 2)}
+    figures: dict[str, Any] = {"python_loop_ms": round(1e3 * speed_index_s, 1)}
     if bench.robotd.running:
         loop_after = bench.loop_counters()
         cycles = loop_after["cycles"] - loop_before["cycles"]
@@ -596,6 +600,7 @@ def test_command_stall_the_watchdog_disarms_and_robotd_rearms_explicitly(bench: 
     slack = 0.05 + 2.0 * bench.rates.tick_period
     mark = bench.goal(WEST)
     bench.wait_moving(mark)
+    loop_before = bench.loop_counters()
     t_freeze = time.time()
     bench.robotd.freeze()  # SIGSTOP: robotd's computer hangs; nothing feeds the axes' watchdog
     try:
@@ -614,6 +619,13 @@ def test_command_stall_the_watchdog_disarms_and_robotd_rearms_explicitly(bench: 
     finally:
         t_thaw = time.time()
         bench.robotd.thaw()
+    # the deadline misses the freeze itself caused: the late cycle at the thaw and those that catch
+    # up with the schedule (counted from the last health before the freeze to one 3 periods after
+    # the thaw); the whole-run check leaves these out (docs/hil.md, "Changed checks")
+    time.sleep(3.0 * timing.control_period)
+    loop_after = bench.loop_counters()
+    bench.figures["stall.induced_deadline_misses"] = loop_after["deadline_misses"] - loop_before["deadline_misses"]
+    bench.figures["stall.induced_cycles"] = loop_after["cycles"] - loop_before["cycles"]
     assert sum("WATCHDOG_TIMER_EXPIRED" in line for line in bench.sim.axis_log()) >= 2, bench.sim.axis_log()
     frames = bench.tap.frames(after=t_freeze)
     assert wheels_still_at(frames, nodes, t_freeze) < t_thaw, "the wheels still turned while robotd was frozen"
@@ -675,16 +687,22 @@ def test_controller_loss_stops_reports_and_recovers_when_it_returns(bench: Bench
 
 
 def test_the_loop_kept_the_calibrated_rate_over_the_whole_run(bench: Bench, calibration: Calibration,
-                                                              record_property: Any) -> None:
+                                                              record_property: Any, request: pytest.FixtureRequest) -> None:
     """The targets the rates were chosen for, over every cycle robotd ran so far (its health
     counters: all scenarios, the command stall's frozen seconds included): the controller step's
-    99th percentile within half a control period, deadline misses at most 1 % of the cycles."""
+    99th percentile within half a control period, deadline misses at most 1 % of the cycles - not
+    counting the misses the command stall's SIGSTOP itself caused (measured there: the late cycle
+    at the thaw and the catch-up; every cycle still counts in the step percentiles and the total)."""
     loop = bench.loop_counters()
     period_us = 1e6 * bench.timing.control_period
+    induced = int(bench.figures.get("stall.induced_deadline_misses", 0))  # by the test's SIGSTOP, not the loop
+    misses = loop["deadline_misses"] - induced
     figures = {
         "cycles": loop["cycles"],
         "deadline_misses": loop["deadline_misses"],
-        "deadline_miss_rate": round(loop["deadline_misses"] / max(loop["cycles"], 1), 4),
+        "deadline_misses_stall_induced": induced,
+        "deadline_misses_own": misses,
+        "deadline_miss_rate": round(misses / max(loop["cycles"], 1), 4),
         "skipped_slots": loop["skipped_slots"],
         "step_ms_p50": loop["step_us_p50"] / 1e3,
         "step_ms_p99": loop["step_us_p99"] / 1e3,
@@ -700,9 +718,21 @@ def test_the_loop_kept_the_calibrated_rate_over_the_whole_run(bench: Bench, cali
            "bench_wall_s": time.monotonic() - bench.started}
     figures.update({f"cpu_s.{k}": round(v, 1) for k, v in cpu.items() if v is not None})
     bench.figures["whole_run"] = figures
+    # per thread (name, policy, CPU): where each process's CPU went and the scheduling it ran with
+    bench.figures["threads"] = {
+        "sched": sched_choice(),
+        "robotd": thread_table(bench.robotd.pid),
+        "robotd_children": {str(pid): thread_table(pid) for pid in child_pids(bench.robotd.pid)},
+        "firmware_sim_now": thread_table(bench.sim.pid),
+        "test_process": thread_table(os.getpid()),
+    }
+    for who in ("robotd", "firmware_sim_now", "test_process"):
+        rows = sorted(bench.figures["threads"][who], key=lambda r: -r["cpu_s"])[:6]
+        _say(request.config, f"threads of {who}: " + ", ".join(
+            f"{r['name']}[{r['policy']}{r['rt_priority'] or ''}/n{r['nice']}] {r['cpu_s']:.1f} s" for r in rows))
     for key, value in figures.items():
         record_property(key, value)
     assert loop["cycles"] > 0, loop
     assert loop["step_us_p99"] <= 0.5 * period_us, (
         f"step p99 {loop['step_us_p99'] / 1e3:.1f} ms > half the control period ({period_us / 2e3:.0f} ms): {figures}")
-    assert loop["deadline_misses"] <= 0.01 * loop["cycles"], f"deadline misses above 1 % of the cycles: {figures}"
+    assert misses <= 0.01 * loop["cycles"], f"deadline misses above 1 % of the cycles: {figures}"
