@@ -40,10 +40,11 @@ from robotd.planning.types import Goal, Observation
 from .hil_processes import BenchRates, SpeedLimits
 
 #: the step must take at most half a control period at its 99th percentile (the issue's target),
-#: and under the bench's load (robotd and its planner worker, firmware-sim, the test, python-can's
-#: logger on two emulated CPUs) robotd's step ran ~5x slower at its p99 than the idle calibration
-#: (run r1 in docs/hil.md, before the twin's tick and the periodic re-plans were cut): 2 x 4.
-SAFETY_FACTOR = 8.0
+#: and on the bench robotd's step p99 ran 3.3x (r6, nice values) and 3.8x (r7, real-time
+#: scheduling) the idle calibration's p99 (docs/hil.md, "Reliability"; 5x in r1, before the twin's
+#: tick and the periodic re-plans were cut): 2 x 5. (8 = 2 x 4 until r7: robotd's p99 came to
+#: 0.445 of the period in r7, too close to the 0.5 target for "every time".)
+SAFETY_FACTOR = 10.0
 PERIOD_GRAIN = 0.05  # [s] the period is rounded up to a multiple of this
 MIN_PERIOD = 0.1  # [s] never faster than the shipped 10 Hz
 MAX_PERIOD = 3.0  # [s] slower than this is no robot computer: the calibration fails instead

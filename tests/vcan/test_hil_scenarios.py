@@ -350,7 +350,8 @@ def scenario_speed(request: pytest.FixtureRequest, calibration: Calibration, rec
     mark = bench.watch.mark()
     yield
     period_ms = 1e3 * bench.timing.control_period
-    steps = [s["step_ms"] for s in bench.watch.messages("state", mark)]
+    states = bench.watch.messages("state", mark)
+    steps = [s["step_ms"] for s in states]
     figures: dict[str, Any] = {"python_loop_ms": round(1e3 * speed_index_s, 1)}
     if bench.robotd.running:
         loop_after = bench.loop_counters()
@@ -361,6 +362,13 @@ def scenario_speed(request: pytest.FixtureRequest, calibration: Calibration, rec
         figures.update(step_ms_p50=round(percentile(steps, 50), 2), step_ms_p99=round(percentile(steps, 99), 2),
                        step_ms_max=round(max(steps), 2),
                        step_p99_over_period=round(percentile(steps, 99) / period_ms, 3))
+    # the slowest steps and where the robot was: a tail from preemption falls anywhere, one from
+    # the step's own work where it is hardest (near the obstacle, many obstacles, the QP active)
+    worst = sorted(states, key=lambda st: -st["step_ms"])[:8]
+    bench.figures.setdefault("worst_steps", {})[name] = [
+        {"cycle": st["cycle"], "step_ms": round(st["step_ms"], 1), "mode": st["mode"],
+         "x": round(st["pose"]["x"], 2), "y": round(st["pose"]["y"], 2), "v": round(st["velocity"]["v"], 3)}
+        for st in worst]
     bench.figures.setdefault("scenarios", {})[name] = figures
     for key, value in figures.items():
         record_property(key, value)
