@@ -307,7 +307,7 @@ def bench(vcan_channel: str, tmp_path_factory: pytest.TempPathFactory, hil_out: 
                       sims=[sim])
         bench.figures["tap_receive_buffer_bytes"] = tap.receive_buffer
         sim.wait_ready()
-        watch.wait_for_event("ready", START_TIMEOUT)
+        watch.wait_robot_ready(START_TIMEOUT)
         yield bench
         assert robotd.stop() == 0, robotd.log_tail()
         truth = bench.sim.finish()

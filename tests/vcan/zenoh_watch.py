@@ -33,7 +33,7 @@ class ZenohWatch:
     """Peer session connecting to robotd's `endpoint` (tcp/127.0.0.1:PORT), logged in as `user`
     with `password` (robotd's [zenoh.auth]: the ACL lets its operators send commands), subscribed
     to robot/`robot_id`/**. It can be opened before robotd listens: a peer retries its connect
-    endpoints (zenoh's default: every 1 s, backing off to 4 s) until robotd is there."""
+    endpoint (every 0.2 s, backing off to 1 s) until robotd is there."""
 
     def __init__(self, robot_id: str, endpoint: str, user: str, password: str) -> None:
         self.robot_id = robot_id
@@ -42,6 +42,10 @@ class ZenohWatch:
         conf.insert_json5("mode", json.dumps("peer"))
         conf.insert_json5("listen/endpoints", "[]")
         conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
+        # retry every 0.2 s, backing off to 1 s (zenoh's default: 1 s to 4 s), so that the session
+        # is there within a second of robotd listening
+        conf.insert_json5("connect/retry", json.dumps({"period_init_ms": 200, "period_max_ms": 1000,
+                                                       "period_increase_factor": 2}))
         conf.insert_json5("scouting/multicast/enabled", "false")
         conf.insert_json5("transport/auth/usrpwd", json.dumps({"user": user, "password": password}))
         self._prefix = f"robot/{robot_id}/"
@@ -94,6 +98,24 @@ class ZenohWatch:
                 left = deadline - time.monotonic()
                 if left <= 0:
                     raise AssertionError(f"not seen over zenoh within {timeout} s: {what}")
+                self._cond.wait(left)
+
+    def wait_robot_ready(self, timeout: float) -> Received:
+        """robotd's `ready` event, or (when this session connected after it: a peer retries its
+        connect endpoint with a backoff of up to 4 s) its first `state`, which robotd publishes
+        only from its control loop, after READY. AssertionError after `timeout` [s]."""
+        deadline = time.monotonic() + timeout
+        index = 0
+        with self._cond:
+            while True:
+                while index < len(self._messages):
+                    m = self._messages[index]
+                    index += 1
+                    if m.topic == "state" or (m.topic == "events" and m.body.get("kind") == "ready"):
+                        return m
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise AssertionError(f"robotd not ready over zenoh within {timeout} s (no ready event, no state)")
                 self._cond.wait(left)
 
     def wait_for_event(self, kind: str, timeout: float, since: int = 0,
