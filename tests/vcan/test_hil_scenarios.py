@@ -427,9 +427,11 @@ def test_calibration_sets_the_rates_from_the_measured_step(calibration: Calibrat
     needed = max(hil_calibration.SAFETY_FACTOR * s.step_ms_p99 / 1e3 for s in calibration.samples)
     assert needed <= period + 1e-9 and hil_calibration.MIN_PERIOD <= period <= hil_calibration.MAX_PERIOD, (needed, rates)
     assert period <= max(hil_calibration.MIN_PERIOD, needed + hil_calibration.PERIOD_GRAIN) + 1e-9, (needed, rates)
-    assert rates.heartbeat_period == pytest.approx(hil_calibration.HEARTBEAT_PERIODS * period)
-    assert rates.encoder_period == pytest.approx(hil_calibration.ENCODER_PERIODS * period)
-    assert rates.axis_watchdog == pytest.approx(hil_calibration.WATCHDOG_PERIODS * period)
+    # the rate is kept to 6 decimals (1/2.9 s -> 0.344828 Hz, so 1/rate is 1.2e-6 off 2.9 s: r10
+    # failed here on approx's default 1e-6), hence the relative tolerance of 1e-5
+    assert rates.heartbeat_period == pytest.approx(hil_calibration.HEARTBEAT_PERIODS * period, rel=1e-5)
+    assert rates.encoder_period == pytest.approx(hil_calibration.ENCODER_PERIODS * period, rel=1e-5)
+    assert rates.axis_watchdog == pytest.approx(hil_calibration.WATCHDOG_PERIODS * period, rel=1e-5)
     assert rates.limits is not None
     assert rates.limits.v_max * period <= hil_calibration.DISTANCE_PER_PERIOD + 1e-3
     assert rates.limits.omega_max * period <= hil_calibration.TURN_PER_PERIOD + 1e-3
