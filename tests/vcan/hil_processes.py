@@ -154,6 +154,13 @@ class BenchRates:
     def heartbeat_timeout(self) -> float:
         return 3.0 * self.heartbeat_period
 
+    @property
+    def state_timeout(self) -> float:
+        """motors.state_timeout [s]: the twin reports a new axis state in its next heartbeat and robotd
+        reads it in its next cycle: max(5 s, 2 heartbeats + 2 periods) (a fixed 5 s failed the
+        command stall's arming at a 2.9 s period, r10 in docs/hil.md)."""
+        return max(5.0, 2.0 * self.heartbeat_period + 2.0 * self.control_period)
+
     def firmware_sim_args(self) -> list[str]:
         return ["--heartbeat-period", f"{self.heartbeat_period:g}", "--encoder-period", f"{self.encoder_period:g}",
                 "--axis-watchdog", f"{self.axis_watchdog:g}", "--tick-period", f"{self.tick_period:g}",
@@ -202,6 +209,7 @@ def render_robotd_config(
         "@ZENOH_CREDENTIALS@": str(zenoh_credentials),
         "@RATE_HZ@": f"{rates.control_rate_hz:g}",
         "@HEARTBEAT_TIMEOUT@": f"{rates.heartbeat_timeout:g}",
+        "@STATE_TIMEOUT@": f"{rates.state_timeout:g}",
         "@MAX_LATENESS@": f"{rates.max_lateness:g}",
         "@SENSOR_MAX_AGE@": f"{rates.sensor_max_age:g}",
     }.items():

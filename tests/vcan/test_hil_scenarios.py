@@ -505,8 +505,10 @@ def test_bus_traffic_set_input_vel_at_the_control_rate_and_heartbeats_from_both_
         figures[f"heartbeat_hz.node{node}"] = round(hb, 3)
         assert 0.9 * heartbeat_rate <= hb <= 1.1 * heartbeat_rate, f"node {node}: heartbeats at {hb:.2f} Hz"
         assert cs.select(frames, node=node, cmd=cs.ENCODER_ESTIMATES), f"node {node}: no encoder estimates"
-    # forward driving: the left motor turns forward, the mirrored right one backward
-    moving = [c for c in cs.select(frames, cmd=cs.SET_INPUT_VEL) if abs(c.input_vel()) > 0.1]
+    # forward driving: the left motor turns forward, the mirrored right one backward (commands
+    # above half the fastest one: a fixed 0.1 turns/s found none at r10's 0.069 m/s)
+    fastest = max(abs(c.input_vel()) for c in cs.select(frames, cmd=cs.SET_INPUT_VEL))
+    moving = [c for c in cs.select(frames, cmd=cs.SET_INPUT_VEL) if abs(c.input_vel()) > 0.5 * fastest > 0.0]
     left, right = bench.timing.nodes
     assert sum(c.input_vel() for c in moving if c.node == left) > 0 > sum(c.input_vel() for c in moving if c.node == right)
     bench.figures["bus"] = figures
