@@ -40,10 +40,11 @@ from robotd.planning.types import Goal, Observation
 from .hil_processes import BenchRates, SpeedLimits
 
 #: the step must take at most half a control period at its 99th percentile (the issue's target),
-#: and under the bench's load (robotd and its planner worker, firmware-sim, the test, python-can's
-#: logger on two emulated CPUs) robotd's step ran ~5x slower at its p99 than the idle calibration
-#: (run r1 in docs/hil.md, before the twin's tick and the periodic re-plans were cut): 2 x 4.
-SAFETY_FACTOR = 8.0
+#: and on the bench robotd's step p99 ran 3.3x (r6, nice values) and 3.8x (r7, real-time
+#: scheduling) the idle calibration's p99 (docs/hil.md, "Reliability"; 5x in r1, before the twin's
+#: tick and the periodic re-plans were cut): 2 x 5. (8 = 2 x 4 until r7: robotd's p99 came to
+#: 0.445 of the period in r7, too close to the 0.5 target for "every time".)
+SAFETY_FACTOR = 10.0
 PERIOD_GRAIN = 0.05  # [s] the period is rounded up to a multiple of this
 MIN_PERIOD = 0.1  # [s] never faster than the shipped 10 Hz
 MAX_PERIOD = 3.0  # [s] slower than this is no robot computer: the calibration fails instead
@@ -58,6 +59,11 @@ WATCHDOG_PERIODS = 5.0
 MIN_TICK, MAX_TICK = 0.01, 0.05  # [s]
 #: safety.ultrasonic.max_age [periods] (at least the shipped 0.5 s): the readers run between cycles
 SENSOR_AGE_PERIODS = 2.0
+#: the twin's sonar frames per control period, within 4-10 Hz: the A02YYUW's ~10 Hz are ray casts
+#: and pty writes a slow computer's loop reads only once per period; 4 Hz keeps a frame well within
+#: the perception's hold_max_age (0.5 s) and the max_age above
+SONAR_FRAMES_PER_PERIOD = 4.0
+MIN_SONAR_HZ, MAX_SONAR_HZ = 4.0, 10.0
 #: control.max_lateness [periods]: a slow computer runs a late cycle rather than skipping it
 MAX_LATENESS = 2.0
 #: how far the robot may drive and turn in one control period; a command acts up to a period
@@ -194,6 +200,7 @@ def rates_for(period: float) -> BenchRates:
         source="calibrated",
         tick_period=round(min(MAX_TICK, max(MIN_TICK, ENCODER_PERIODS * period)), 6),
         sensor_max_age=round(max(0.5, SENSOR_AGE_PERIODS * period), 6),
+        ultrasonic_rate_hz=round(min(MAX_SONAR_HZ, max(MIN_SONAR_HZ, SONAR_FRAMES_PER_PERIOD / period)), 3),
     )
 
 

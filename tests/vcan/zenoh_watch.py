@@ -1,7 +1,8 @@
-"""The test's window on robotd: a zenoh peer session on 127.0.0.1 that robotd connects to.
+"""The test's window on robotd: a zenoh peer session on 127.0.0.1 that connects to robotd and
+logs in as an operator (robotd's [zenoh.auth] and [zenoh.acl], as on a robot).
 
-The session listens before robotd starts (robotd's ``[zenoh] connect`` names it), so it sees
-every message from robotd's first event on: it keeps everything under ``robot/<id>/**`` with
+The session is opened before robotd starts and retries until robotd listens, so it sees robotd's
+messages from its first seconds on (robotd's "ready" comes much later): it keeps everything under ``robot/<id>/**`` with
 the time it arrived, and sends operator commands through robotd's real command path
 (`robotd.service.zenoh_link.send_command`). Waits are bounds for a slow VM, not speed checks.
 """
@@ -29,15 +30,24 @@ class Received:
 
 
 class ZenohWatch:
-    """Peer session listening on tcp/127.0.0.1:`port`, subscribed to robot/`robot_id`/**."""
+    """Peer session connecting to robotd's `endpoint` (tcp/127.0.0.1:PORT), logged in as `user`
+    with `password` (robotd's [zenoh.auth]: the ACL lets its operators send commands), subscribed
+    to robot/`robot_id`/**. It can be opened before robotd listens: a peer retries its connect
+    endpoint (every 0.2 s, backing off to 1 s) until robotd is there."""
 
-    def __init__(self, robot_id: str, port: int) -> None:
+    def __init__(self, robot_id: str, endpoint: str, user: str, password: str) -> None:
         self.robot_id = robot_id
-        self.endpoint = f"tcp/127.0.0.1:{port}"
+        self.endpoint = endpoint
         conf = zenoh.Config()
         conf.insert_json5("mode", json.dumps("peer"))
-        conf.insert_json5("listen/endpoints", json.dumps([self.endpoint]))
+        conf.insert_json5("listen/endpoints", "[]")
+        conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
+        # retry every 0.2 s, backing off to 1 s (zenoh's default: 1 s to 4 s), so that the session
+        # is there within a second of robotd listening
+        conf.insert_json5("connect/retry", json.dumps({"period_init_ms": 200, "period_max_ms": 1000,
+                                                       "period_increase_factor": 2}))
         conf.insert_json5("scouting/multicast/enabled", "false")
+        conf.insert_json5("transport/auth/usrpwd", json.dumps({"user": user, "password": password}))
         self._prefix = f"robot/{robot_id}/"
         self._messages: list[Received] = []
         self._cond = threading.Condition()
@@ -88,6 +98,24 @@ class ZenohWatch:
                 left = deadline - time.monotonic()
                 if left <= 0:
                     raise AssertionError(f"not seen over zenoh within {timeout} s: {what}")
+                self._cond.wait(left)
+
+    def wait_robot_ready(self, timeout: float) -> Received:
+        """robotd's `ready` event, or (when this session connected after it: a peer retries its
+        connect endpoint with a backoff of up to 4 s) its first `state`, which robotd publishes
+        only from its control loop, after READY. AssertionError after `timeout` [s]."""
+        deadline = time.monotonic() + timeout
+        index = 0
+        with self._cond:
+            while True:
+                while index < len(self._messages):
+                    m = self._messages[index]
+                    index += 1
+                    if m.topic == "state" or (m.topic == "events" and m.body.get("kind") == "ready"):
+                        return m
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise AssertionError(f"robotd not ready over zenoh within {timeout} s (no ready event, no state)")
                 self._cond.wait(left)
 
     def wait_for_event(self, kind: str, timeout: float, since: int = 0,
