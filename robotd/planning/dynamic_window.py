@@ -116,12 +116,14 @@ def evaluate_rollouts(
     robot: RobotParams,
     dwa: DWAParams,
     brake_check: bool = True,
+    h0: float | None = None,
 ) -> RolloutEvaluation:
     """Roll out controls ((C, 2) or (C, S, 2) sequences of (v, ω)) from pose and judge them.
 
     obstacles: already inflated by the robot's circle radius + safety margin, velocities in m/s.
     brake_check: False skips eq 10's braking rollouts: a candidate whose held rollout collides is
     then inadmissible (stricter, cheaper; the local refinement uses it).
+    h0: the body's H at pose, if the caller already has it (repeated evaluations from one pose).
     """
     pose = np.asarray(pose, dtype=float)
     u = np.asarray(controls, dtype=float)
@@ -135,7 +137,8 @@ def evaluate_rollouts(
         h0 = np.inf
     else:
         h = _body_h(poses, offsets, obstacles, times)
-        h0 = float(min_pseudo_distance(body_points(pose, offsets), obstacles).min())
+        if h0 is None:
+            h0 = body_h0(pose, obstacles, robot)
     floor = min(0.0, h0) - 1e-9
     first = _first_hit(h, floor)
     t_col = np.where(first < steps, times[np.minimum(first, steps - 1)], np.inf)
@@ -151,6 +154,14 @@ def evaluate_rollouts(
     masked = np.where(np.arange(steps)[None, :] < first[:, None], h, np.inf)
     clearance = np.where(first > 0, masked.min(axis=1), h[:, 0])
     return RolloutEvaluation(u, poses, times, h, h0, t_col, admissible, clearance)
+
+
+def body_h0(pose: ArrayLike, obstacles: ObstacleSet, robot: RobotParams) -> float:
+    """The body's minimum pseudo distance H at pose (+inf with no obstacles)."""
+    if len(obstacles) == 0:
+        return np.inf
+    offsets = np.asarray(robot.circle_offsets)
+    return float(min_pseudo_distance(body_points(np.asarray(pose, dtype=float), offsets), obstacles).min())
 
 
 def braking_profile(u0: FloatArray, robot: RobotParams, dwa: DWAParams, steps: int) -> FloatArray:

@@ -20,6 +20,7 @@ from .critics import evaluate as evaluate_critics
 from .dynamic_window import (
     RolloutEvaluation,
     Window,
+    body_h0,
     dynamic_window,
     evaluate_rollouts,
     sample_window,
@@ -234,12 +235,13 @@ class LocalPlanner:
         if np.all(upper - lower < 1e-9):
             return (*incumbent, False)
         best: dict = {"score": incumbent[2], "poses": None}
+        h0 = body_h0(pose, obstacles, robot)  # one pose for every batch of the refinement
 
         def cost(x: FloatArray) -> FloatArray:
             u = x.reshape(-1, seg, 2)
             ok = within_wheel_limits(u[..., 0], u[..., 1], robot).all(axis=1)
             # a held rollout that collides is rejected outright (no braking test: conservative)
-            ev = evaluate_rollouts(pose, u if seg > 1 else u[:, 0, :], obstacles, robot, dwa, brake_check=False)
+            ev = evaluate_rollouts(pose, u if seg > 1 else u[:, 0, :], obstacles, robot, dwa, brake_check=False, h0=h0)
             sc = np.where(ok, self._score_paper(ev, target, prev, window), -np.inf)
             i = int(np.argmax(sc))
             if sc[i] > best["score"]:

@@ -41,6 +41,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Literal
 
 import numpy as np
@@ -65,12 +66,18 @@ class MPAResult:
 
 def levy(rng: np.random.Generator, shape: tuple[int, ...], beta: float = 1.5) -> NDArray[np.float64]:
     """Lévy-stable steps by Mantegna's algorithm: u / |v|^(1/β), u ~ N(0, σ_u²), v ~ N(0, 1)."""
-    num = math.gamma(1 + beta) * math.sin(math.pi * beta / 2)
-    den = math.gamma((1 + beta) / 2) * beta * 2 ** ((beta - 1) / 2)
-    sigma_u = (num / den) ** (1 / beta)
+    sigma_u = _mantegna_sigma(beta)
     u = rng.normal(0.0, sigma_u, shape)
     v = rng.normal(0.0, 1.0, shape)
     return u / np.abs(v) ** (1 / beta)
+
+
+@lru_cache(maxsize=8)
+def _mantegna_sigma(beta: float) -> float:
+    """σ_u of Mantegna's method for index β."""
+    num = math.gamma(1 + beta) * math.sin(math.pi * beta / 2)
+    den = math.gamma((1 + beta) / 2) * beta * 2 ** ((beta - 1) / 2)
+    return float((num / den) ** (1 / beta))
 
 
 def sharing_factor(t: int, iterations: int) -> float:

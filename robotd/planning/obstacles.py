@@ -137,6 +137,18 @@ class ObstacleSet:
         return (self.exponents[:, 0] == 1.0) & (self.exponents[:, 1] == 1.0)
 
     @cached_property
+    def moving(self) -> bool:
+        """Whether any obstacle has a velocity (static sets skip the c + v t of every point)."""
+        return bool(np.any(self.velocity != 0.0))
+
+    @cached_property
+    def by_kind(self) -> tuple[np.ndarray, np.ndarray, ObstacleSet, ObstacleSet]:
+        """(iq, ig, quadratic subset, general subset): the split `pseudo_distance` evaluates,
+        cached (a rollout evaluation reuses one set for every batch of a control step)."""
+        iq, ig = np.flatnonzero(self.quadratic), np.flatnonzero(~self.quadratic)
+        return iq, ig, self.subset(iq), self.subset(ig)
+
+    @cached_property
     def rotated(self) -> bool:
         """Whether any obstacle has a yaw (circles have none)."""
         return bool(np.any(self.yaw != 0.0))
@@ -185,7 +197,7 @@ def _superquadric_offset_scale(h: FloatArray, e: FloatArray, margin: float, samp
 def _local_ratios(points: FloatArray, obs: ObstacleSet, times: FloatArray | None):
     """Points in each obstacle's frame divided by the semi-axes: (..., K) each, plus cos/sin of yaw."""
     c = obs.center
-    if times is not None:
+    if times is not None and (obs.moving or np.broadcast_shapes(times.shape, points.shape[:-1]) != points.shape[:-1]):
         # points (..., 2), times broadcast to points[..., 0] -> centres (..., K, 2)
         c = c + obs.velocity * times[..., None, None]
     rel = points[..., None, :] - c
@@ -208,12 +220,11 @@ def _local_ratios(points: FloatArray, obs: ObstacleSet, times: FloatArray | None
 def _by_kind(points: FloatArray, obs: ObstacleSet, times: FloatArray | None, fn, axes: tuple[int, ...]):
     """Evaluate fn separately on the quadratic obstacles (m = n = 1: squares, no powers) and on the
     others, and put the obstacle columns back in set order. axes: the obstacle axis of each output."""
-    quad = obs.quadratic
-    if quad.all() or not quad.any():
-        return fn(points, obs, times, bool(quad.all()))
-    iq, ig = np.flatnonzero(quad), np.flatnonzero(~quad)
-    a = fn(points, obs.subset(iq), times, True)
-    b = fn(points, obs.subset(ig), times, False)
+    iq, ig, sq, sg = obs.by_kind
+    if len(ig) == 0 or len(iq) == 0:
+        return fn(points, obs, times, len(ig) == 0)
+    a = fn(points, sq, times, True)
+    b = fn(points, sg, times, False)
     if len(axes) == 1:
         return _merge_columns(a, b, iq, ig, axes[0])
     return tuple(_merge_columns(x, y, iq, ig, ax) for x, y, ax in zip(a, b, axes, strict=True))
