@@ -105,21 +105,19 @@ class PathIndex:
         n = len(self)
         # nearest vertex: argmin |q - v|^2 = argmin (|v|^2 - 2 q.v)
         iv = np.argmin(self.v2 - 2.0 * (flat @ self.points.T), axis=1)
-        best_d2 = np.full(len(flat), np.inf)
-        best_seg = np.zeros(len(flat), dtype=np.intp)
-        best_u = np.zeros(len(flat))
-        # candidate segments: the one ending at the vertex and the one starting there
-        # (np.minimum/np.maximum: the same values as np.clip without its Python-level dispatch)
-        for seg in (np.maximum(iv - 1, 0), np.minimum(iv, n - 2)):
-            a, ab = self.a[seg], self.ab[seg]
-            rx, ry = flat[:, 0] - a[:, 0], flat[:, 1] - a[:, 1]
-            u = np.minimum(np.maximum((rx * ab[:, 0] + ry * ab[:, 1]) / self.len2[seg], 0.0), 1.0)
-            dx, dy = rx - u * ab[:, 0], ry - u * ab[:, 1]
-            d2 = dx * dx + dy * dy
-            better = d2 < best_d2
-            best_d2 = np.where(better, d2, best_d2)
-            best_seg = np.where(better, seg, best_seg)
-            best_u = np.where(better, u, best_u)
+        # candidate segments: the one ending at the vertex and the one starting there, both in one
+        # (2, N) batch; the second wins only where strictly nearer (np.minimum/np.maximum: the
+        # values of np.clip without its Python-level dispatch)
+        seg = np.stack([np.maximum(iv - 1, 0), np.minimum(iv, n - 2)])
+        a, ab = self.a[seg], self.ab[seg]
+        rx, ry = flat[:, 0] - a[..., 0], flat[:, 1] - a[..., 1]
+        u = np.minimum(np.maximum((rx * ab[..., 0] + ry * ab[..., 1]) / self.len2[seg], 0.0), 1.0)
+        dx, dy = rx - u * ab[..., 0], ry - u * ab[..., 1]
+        d2 = dx * dx + dy * dy
+        second = d2[1] < d2[0]
+        best_d2 = np.where(second, d2[1], d2[0])
+        best_seg = np.where(second, seg[1], seg[0])
+        best_u = np.where(second, u[1], u[0])
         s = self.s[best_seg] + best_u * np.sqrt(self.len2[best_seg])
         shape = pts.shape[:-1]
         return Projection(
