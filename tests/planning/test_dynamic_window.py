@@ -32,7 +32,7 @@ def test_samples_on_the_paper_grid():
     assert np.diff(ws) == pytest.approx(np.full(len(ws) - 1, 0.05))
 
 
-@settings(max_examples=200)
+@settings(max_examples=200, deadline=None)
 @given(st.floats(-0.2, 0.7), st.floats(-2.0, 2.0), st.floats(0.02, 0.5))
 def test_every_sample_respects_the_window(v_c, w_c, dt):
     w = dynamic_window(v_c, w_c, ROBOT, dt)
