@@ -182,7 +182,7 @@ class PerceptionPipeline:
         self._disagree = np.zeros(len(self.array), dtype=np.int64)  # camera cycles in a row with a miss
         self._track_disagree = np.zeros(len(self.array), dtype=np.int64)  # cycles in a row with a missed track
         self._track_miss_at = np.full(len(self.array), np.inf)
-        self._echo_hist: list[list[tuple[float, float, float, float]]] = [[] for _ in range(len(self.array))]
+        self._echo_hist: list[list[tuple[float, float, float, float, float]]] = [[] for _ in range(len(self.array))]
 
     def reset(self) -> None:
         self.tracker.reset()

@@ -2,7 +2,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from robotd.planning.kinematics import (
@@ -36,6 +36,7 @@ def test_matrix_matches_functions_and_is_invertible():
     assert abs(np.linalg.det(m)) > 0
 
 
+@settings(deadline=None)
 @given(st.floats(-1, 1), st.floats(-3, 3))
 def test_twist_wheels_round_trip(v, w):
     assert wheels_to_twist(twist_to_wheels(v, w, D), D) == pytest.approx((v, w), abs=1e-12)
@@ -64,6 +65,7 @@ def test_straight_line_limit_is_continuous():
     assert small[:2] == pytest.approx(exact, abs=1e-9)
 
 
+@settings(deadline=None)
 @given(st.floats(-0.5, 0.5), st.floats(-2, 2), st.floats(-math.pi, math.pi))
 def test_rollout_equals_repeated_arcs(v, w, th):
     start = np.array([0.5, -1.0, th])

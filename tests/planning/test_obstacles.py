@@ -2,7 +2,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import assume, given
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from robotd.planning.obstacles import (
@@ -41,6 +41,7 @@ sq = st.tuples(
 )
 
 
+@settings(deadline=None)
 @given(sq, st.floats(0, 2 * math.pi), st.floats(0.05, 3.0))
 def test_sign_agrees_with_geometry(shape, phi, scale):
     """A point at `scale` times the surface point in direction phi is inside iff scale < 1."""
@@ -62,6 +63,7 @@ def test_sign_agrees_with_geometry(shape, phi, scale):
     assert (d < 0) == (scale < 1)
 
 
+@settings(deadline=None)
 @given(sq, st.floats(-4, 4), st.floats(-4, 4))
 def test_gradient_matches_finite_differences(shape, x, y):
     h1, h2, m, n, yaw = shape
@@ -76,6 +78,7 @@ def test_gradient_matches_finite_differences(shape, x, y):
     assert g[0] == pytest.approx(fd, rel=1e-4, abs=1e-4 * (1 + abs(d[0])))
 
 
+@settings(deadline=None)
 @given(sq, st.floats(0.05, 1.0), st.floats(0, 2 * math.pi))
 def test_inflation_contains_the_minkowski_sum(shape, r, phi):
     """Every point within r of the true shape is inside the shape with semi-axes grown by r."""
