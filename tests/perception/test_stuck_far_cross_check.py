@@ -5,11 +5,7 @@ cross-check, and back into the driver's health (the daemon's path, without the d
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import math
-import os
-import pty
-import tty
 from collections.abc import Callable
 
 import numpy as np
@@ -17,28 +13,12 @@ import numpy as np
 from hal.health import HealthState
 from hal.ultrasonic import UltrasonicConfig, UltrasonicDriver, encode_frame, paper_layout
 from robotd.perception.pipeline import PerceptionParams, PerceptionPipeline
+from tests.hal.test_ultrasonic_driver import RawPty
 
 DT = 0.1  # control and sensor period [s]
 SPEED = 0.5  # the robot drives along +x [m/s]
 OBSTACLE = (3.0, 0.9)  # centre [m], world frame: inside front_left's cone (15 deg left, +-15 deg)
 RADIUS = 0.3
-
-
-class Line:
-    """One sensor's pty: the test writes the master as the sensor would."""
-
-    def __init__(self) -> None:
-        self.master, self.slave = pty.openpty()
-        tty.setraw(self.slave)
-        self.path = os.ttyname(self.slave)
-
-    def write(self, data: bytes) -> None:
-        os.write(self.master, data)
-
-    def close(self) -> None:
-        for fd in (self.master, self.slave):
-            with contextlib.suppress(OSError):
-                os.close(fd)
 
 
 class Clock:
@@ -67,7 +47,7 @@ async def wait_until(cond: Callable[[], bool], timeout: float = 3.0) -> None:
 
 
 def test_a_sensor_stuck_far_contradicts_the_track_the_camera_located() -> None:
-    lines = {s.name: Line() for s in paper_layout()}
+    lines = {s.name: RawPty() for s in paper_layout()}
     clock = Clock()
     sensors = [s.model_copy(update={"port": lines[s.name].path}) for s in paper_layout()]
     pp = PerceptionPipeline(PerceptionParams(), sensors=sensors)
