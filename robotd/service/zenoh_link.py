@@ -480,8 +480,14 @@ def send_command(
 
 
 def fetch_latest(session: zenoh.Session, robot_id: str, topic: str, timeout: float = 2.0) -> dict[str, Any] | None:
-    """The newest message of ``topic`` from the robot's latest-value queryable; None if none came."""
-    for reply in session.get(telemetry_key(robot_id, topic), timeout=timeout):
+    """The newest message of ``topic`` from the robot's latest-value queryable; None if none came.
+    Every queryable is asked and no reply is consolidated away: a reply that is not a valid
+    message (e.g. from a queryable of this session's own) cannot hide the robot's."""
+    replies = session.get(
+        telemetry_key(robot_id, topic), target=zenoh.QueryTarget.ALL, consolidation=zenoh.ConsolidationMode.NONE,
+        timeout=timeout,
+    )
+    for reply in replies:
         if reply.ok is None:
             continue
         try:
