@@ -19,7 +19,7 @@ from . import path as pathlib
 from .global_planner import GlobalPlan, GlobalPlanner, PlanFailure
 from .kinematics import twist_to_wheels, wheels_to_twist, wrap_angle
 from .local_planner import LocalPlanner, PathTarget
-from .obstacles import FloatArray, ObstacleSet, near, pseudo_distance
+from .obstacles import FloatArray, ObstacleSet, near
 from .params import ControllerParams
 from .path_blocked import BlockedCheck, static_rows
 from .plan_runner import InlineRunner, PlanRequest, PlanRunner
@@ -29,8 +29,6 @@ from .variants import variant as planner_variant
 
 _PATH_SPACING = 0.1  # m, vertex spacing of the tracked path
 _STALL_SPEED = 0.02  # m/s: a robot standing and choosing to stand, short of its goal, has stalled
-_TRAIL_SPACING = 0.25  # m between the remembered positions of the robot's own track
-_TRAIL_MEMORY = 120.0  # s: how long a driven position counts as proven free space
 
 
 class Controller:
@@ -48,7 +46,6 @@ class Controller:
         self.rng = np.random.default_rng(p.seed)
         self.bounds = ((p.workspace[0], p.workspace[1]), (p.workspace[2], p.workspace[3]))
         self._blocked = BlockedCheck(p.robot.inflation)
-        self._trail: list[tuple[float, float, float]] = []  # (t [s], x, y [m]) where the robot's centre was
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -91,7 +88,6 @@ class Controller:
 
         pose = np.asarray(obs.pose, dtype=float)
         self._now = float(obs.t)
-        self._remember_position(pose)
         v_c, w_c = (float(x) for x in wheels_to_twist(obs.wheel_speeds, p.robot.half_track))
         self._set_goal(obs.goal)
 
@@ -335,11 +331,6 @@ class Controller:
             self._plan_invalid = False
             self.failures = 0
             return True
-        if plan.failure is PlanFailure.NO_ROUTE and self._request_static is not None and self._contradicts_trail(self._request_static):
-            # the map closes space the robot has driven through: a perceived obstacle there is false
-            # or has moved since - no proof, so the search is retried as a failed one
-            self._register_failure(f"{plan.reason}; the map puts obstacles on the robot's own track", plan.failure)
-            return False
         if plan.failure in (PlanFailure.GOAL_OUTSIDE, PlanFailure.NO_ROUTE):
             self.unreachable_reason = plan.reason
             # proven on the map the plan saw: re-checked when that map changes
@@ -347,22 +338,6 @@ class Controller:
             return False
         self._register_failure(plan.reason, plan.failure)
         return False
-
-    def _remember_position(self, pose: FloatArray) -> None:
-        """Keeps the robot's recent positions (world frame [m]) every _TRAIL_SPACING, _TRAIL_MEMORY long."""
-        trail = self._trail
-        if not trail or math.hypot(pose[0] - trail[-1][1], pose[1] - trail[-1][2]) >= _TRAIL_SPACING or self._now < trail[-1][0]:
-            trail.append((self._now, float(pose[0]), float(pose[1])))
-        while trail and (trail[0][0] < self._now - _TRAIL_MEMORY or trail[0][0] > self._now):
-            trail.pop(0)
-
-    def _contradicts_trail(self, static: ObstacleSet) -> bool:
-        """True when an obstacle of the map overlaps the robot's body at a position it has driven
-        through (centre within half the body's width of the shape)."""
-        if not self._trail or len(static) == 0:
-            return False
-        points = np.asarray(self._trail)[:, 1:]
-        return bool((pseudo_distance(points, static.inflated(0.5 * self.params.robot.width)) < 0.0).any())
 
     def _register_failure(self, reason: str, failure: PlanFailure = PlanFailure.NOT_FOUND) -> None:
         gp = self.params.global_planner

@@ -97,24 +97,6 @@ def test_a_sealed_goal_is_unreachable_at_once_and_reopens_when_a_wall_goes():
     assert cmd.status == "navigating" and len(ctl.global_path) > 2
 
 
-def test_a_map_that_seals_the_robot_in_where_it_has_driven_is_no_proof():
-    # the robot drove from (1, 8) into the ring through its west wall's place; a perceived west
-    # wall that then closes the ring around it (a sensor phantom on its own track) must not make
-    # the goal outside unreachable: the same map without the track is (checked on a second robot)
-    walls = [[[8.0, 10.0], [3.0, 0.2]], [[8.0, 6.0], [3.0, 0.2]], [[5.0, 8.0], [0.2, 2.2]], [[11.0, 8.0], [0.2, 2.2]]]
-    ring = ObstacleSet.superquadrics([w[0] for w in walls], [w[1] for w in walls], [[10, 10]] * 4)
-    goal = Goal(14.0, 14.0)
-    ctl = Controller(ControllerParams(workspace=(0, 0, 16, 16)))
-    for k, x in enumerate(np.arange(1.0, 8.01, 0.2)):
-        ctl.step(Observation(0.1 * k, np.array([x, 8.0, 0.0]), np.zeros(2), ObstacleSet.empty(), goal))
-    t = 0.1 * (k + 1)
-    inside = np.array([8.0, 8.0, math.pi])
-    statuses = [ctl.step(Observation(t + 0.1 * j, inside, np.zeros(2), ring, goal)).status for j in range(30)]
-    assert "unreachable" not in statuses
-    fresh = Controller(ControllerParams(workspace=(0, 0, 16, 16)))
-    assert fresh.step(Observation(0.0, inside, np.zeros(2), ring, goal)).status == "unreachable"
-
-
 def test_a_false_obstacle_on_the_goal_that_goes_away_is_not_fatal():
     ctl = Controller(ControllerParams(workspace=(0, 0, 12, 6)))
     ghost = ObstacleSet.circles([[11.0, 3.0]], 0.3)
