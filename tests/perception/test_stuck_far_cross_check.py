@@ -6,14 +6,13 @@ from __future__ import annotations
 
 import asyncio
 import math
-from collections.abc import Callable
 
 import numpy as np
 
 from hal.health import HealthState
 from hal.ultrasonic import UltrasonicConfig, UltrasonicDriver, encode_frame, paper_layout
 from robotd.perception.pipeline import PerceptionParams, PerceptionPipeline
-from tests.hal.test_ultrasonic_driver import RawPty
+from tests.hal.test_ultrasonic_driver import RawPty, wait_until
 
 DT = 0.1  # control and sensor period [s]
 SPEED = 0.5  # the robot drives along +x [m/s]
@@ -35,15 +34,6 @@ def near_side(centre: tuple[float, float], radius: float, viewpoint: tuple[float
     towards = math.atan2(viewpoint[1] - c[1], viewpoint[0] - c[0])
     a = towards + np.linspace(-math.radians(70), math.radians(70), 31)
     return c + radius * np.column_stack([np.cos(a), np.sin(a)])
-
-
-async def wait_until(cond: Callable[[], bool], timeout: float = 3.0) -> None:
-    loop = asyncio.get_running_loop()
-    end = loop.time() + timeout
-    while not cond():
-        if loop.time() > end:
-            raise AssertionError("condition not reached before the timeout")
-        await asyncio.sleep(0.002)
 
 
 def test_a_sensor_stuck_far_contradicts_the_track_the_camera_located() -> None:
