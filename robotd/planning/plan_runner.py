@@ -12,6 +12,7 @@ import contextlib
 import multiprocessing
 import os
 import threading
+import time
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -173,3 +174,19 @@ class ProcessRunner(_PoolRunner):
         for process in processes:
             with contextlib.suppress(Exception):
                 process.terminate()
+        for process in processes:
+            _await_exit(process)
+
+
+def _await_exit(process: multiprocessing.process.BaseProcess, timeout: float = 3.0) -> None:
+    """Wait until `process` is gone, killing it if SIGTERM has not ended it within `timeout` s.
+    Polls `is_alive` rather than trusting one `join`: the executor's manager thread may reap
+    the worker concurrently, and a join that loses that race reports the process alive."""
+    for last_resort in (process.kill, None):
+        deadline = time.monotonic() + timeout
+        while process.is_alive() and time.monotonic() < deadline:
+            process.join(0.05)
+        if not process.is_alive() or last_resort is None:
+            return
+        with contextlib.suppress(Exception):
+            last_resort()

@@ -155,9 +155,7 @@ def test_the_process_runner_survives_a_dead_worker_and_close_stops_it() -> None:
         workers = list(runner._pool._processes.values())
     finally:
         runner.close()
-    for process in workers:
-        process.join(10.0)
-        assert not process.is_alive(), process
+    assert workers and not any(process.is_alive() for process in workers), workers
 
 
 def test_diagnostics_serialise():
