@@ -11,7 +11,11 @@ from odometry, handed in by the caller: the checker does no I/O and knows no ser
   *away* (farther, or to "nothing in range") is held back until confirmed, so that one corrupt
   frame can neither move an obstacle away nor clear it; a step *towards* is passed at once (the
   safe side) and counted as a spike if the next reading reverts. A held reading that the next
-  reading does not confirm is rejected.
+  reading does not confirm is rejected. A sensor that turned more than `jump_max_turn` between
+  two readings is not judged for a jump: its cone swept over other surfaces, whose ranges may
+  differ by anything (turning in place, the beam passes a disc's edge: 2.2 m, then the wall
+  behind it at 3.4 m). Holding those readings back kept the range from before the turn, which
+  the pipeline placed along the turned beam: a smear of phantoms.
 - **Frozen**: a range that stays within `freeze_tolerance` for `freeze_count` readings while the
   sensor travelled `freeze_distance` or the robot turned `freeze_rotation` is a stuck sensor (a
   real echo jitters by millimetres; the paper's sensor: +-1 cm).
@@ -47,6 +51,10 @@ class PlausibilityParams(BaseModel):
     frame_interval: float = Field(
         0.09, ge=0, le=1, description="shortest time between two frames of a sensor (A02YYUW: ~0.1 s); frames read "
         "together in one wake-up (a late loop) carry one stamp but were measured this far apart at least [s]"
+    )
+    jump_max_turn: float = Field(
+        0.05, gt=0, le=math.pi, description="a sensor that turned more than this between two readings is not judged "
+        "for a jump: its cone swept over other surfaces [rad]",
     )
     hold_max_age: float = Field(
         0.5, gt=0, le=5, description="a held reading with no next reading within this is dropped [s]"
@@ -123,8 +131,10 @@ class Plausibility:
         self._motion_t: float | None = None
         self._twist: tuple[float, float] | None = None
         self._last: Sample | None = None  # the last accepted reading
+        self._last_turn = 0.0  # `_turn` when it was accepted
         self._held: Sample | None = None
-        self._spike: tuple[Sample, float] | None = None  # a passed step towards, and the range before it
+        self._held_turn = 0.0
+        self._spike: tuple[Sample, float, float] | None = None  # a passed step towards, the range before it, `_turn`
         self._run_value = math.nan
         self._run_n = 0
         self._run_travel = 0.0
@@ -173,35 +183,36 @@ class Plausibility:
         out: list[tuple[Sample, Verdict]] = []
         if self._held is not None:
             held, self._held = self._held, None
-            if s.stamp - held.stamp <= p.hold_max_age and self._close(held, s):
+            if s.stamp - held.stamp <= p.hold_max_age and self._close(held, s, self._held_turn):
                 out.append((held, self._accept(held)))
             else:
                 self.counters["rejected_jump"] += 1
                 self._implausible.add(s.stamp, 1, 1)
                 out.append((held, Verdict.REJECT))
         if self._spike is not None:
-            passed, before = self._spike
+            passed, before, turn = self._spike
             self._spike = None
-            if not self._close(passed, s) and self._close(Sample(passed.stamp, before), s):
+            if not self._close(passed, s, turn) and self._close(Sample(passed.stamp, before), s, turn):
                 self.counters["spikes"] += 1
                 self._implausible.add(s.stamp, 1, 0)
         last = self._last
-        if math.isnan(s.range_m) or last is None or math.isnan(last.range_m) or self._close(last, s):
+        if math.isnan(s.range_m) or last is None or math.isnan(last.range_m) or self._close(last, s, self._last_turn):
             out.append((s, self._accept(s)))
             return out
         if s.range_m > last.range_m:  # a step away: one corrupt frame must not clear an obstacle
-            self._held = s
+            self._held, self._held_turn = s, self._turn
             self.counters["held"] += 1
             out.append((s, Verdict.HOLD))
             return out
-        self._spike = (s, last.range_m)  # a step towards: the safe side, passed at once
+        self._spike = (s, last.range_m, self._turn)  # a step towards: the safe side, passed at once
         out.append((s, self._accept(s)))
         return out
 
     # ---------------------------------------------------------------- checks
-    def _close(self, a: Sample, b: Sample) -> bool:
-        """Could one surface give a and then b, with the robot's motion in between?"""
-        if math.isnan(a.range_m) or math.isnan(b.range_m):
+    def _close(self, a: Sample, b: Sample, a_turn: float) -> bool:
+        """Could one surface give a and then b (now), with the robot's motion in between? a_turn
+        is `_turn` when a was read: beyond jump_max_turn since then, any change is plausible."""
+        if math.isnan(a.range_m) or math.isnan(b.range_m) or self._turn - a_turn > self.params.jump_max_turn:
             return True
         if math.isinf(a.range_m) or math.isinf(b.range_m):
             return a.range_m == b.range_m
@@ -212,7 +223,7 @@ class Plausibility:
     def _accept(self, s: Sample) -> Verdict:
         self.counters["accepted"] += 1
         self._implausible.add(s.stamp, 0, 1)
-        self._last = s
+        self._last, self._last_turn = s, self._turn
         self._freeze(s)
         return Verdict.ACCEPT
 

@@ -56,6 +56,23 @@ def test_a_real_step_away_is_confirmed_one_frame_later() -> None:
     assert port.health.counters["rejected_implausible"] == 0
 
 
+def test_a_turning_sensor_is_not_judged_for_jumps() -> None:
+    # turning in place at 1 rad/s, the beam leaves a disc's edge (2.2 m) for the wall behind (3.4 m,
+    # then farther): other surfaces, not a lie; held back, the range from before the turn would be
+    # placed along the turned beam
+    turning = UltrasonicPort(sensor())
+    stream(turning, [2200, 2200, 3400, 3600, 3900], w=1.0)
+    assert turning.latest is not None and turning.latest.raw_mm == 3900
+    assert turning.checker.counters["held"] == 0 and turning.health.counters["rejected_implausible"] == 0
+    still = UltrasonicPort(sensor())  # the same ranges without the turn: every step away is doubted
+    stream(still, [2200, 2200, 3400, 3600, 3900])
+    assert still.latest is not None and still.latest.raw_mm == 2200
+    assert still.checker.counters["held"] == 3 and still.health.counters["rejected_implausible"] == 2
+    slow = UltrasonicPort(sensor())  # turning slower than jump_max_turn per frame: judged
+    stream(slow, [2200, 2200, 3400], w=0.2)
+    assert slow.latest is not None and slow.latest.raw_mm == 2200
+
+
 def test_a_step_towards_is_passed_at_once_and_a_spike_is_counted() -> None:
     port = UltrasonicPort(sensor())
     stream(port, [2000, 2000, 800])
