@@ -53,6 +53,7 @@ from .ultrasonic import (
     beam_points,
     camera_disagreement,
     centres_in_cones,
+    expected_echoes,
 )
 
 FloatArray = NDArray[np.float64]
@@ -231,7 +232,17 @@ class PerceptionPipeline:
         dropped = np.zeros(len(self.array), dtype=bool)
         if cam is not None and cam.shape[0] and us_points.shape[0]:
             dropped = arcs_explained(self.array, ranges, pose_arr, cam, p.camera_explains_tolerance)
-            us_points = us_points[~dropped[us_sensor]]
+        # an obstacle the camera located stays located between camera frames (5 fps against a
+        # 10 Hz loop): an echo its track accounts for is dropped as well, or every other cycle the
+        # arc, as wide as the cone, adds circles beside it that close the passages it leaves
+        located_c, located_r = self.tracker.located_tracks(p.track_located_max_age)
+        echo = self.array.echoes(ranges)
+        expected = expected_echoes(self.array, pose_arr, located_c, located_r)
+        by_tracks = echo & (np.abs(np.where(echo, expected, np.inf) - np.where(echo, ranges, 0.0))
+                            <= p.camera_explains_tolerance)
+        self.stats["arcs_explained_by_tracks"] += int((by_tracks & ~dropped).sum())
+        dropped |= by_tracks
+        us_points = us_points[~dropped[us_sensor]]
         us_centres, us_radii, us_circle_sensor = arc_circles(self.array, ranges, pose_arr, p.ultrasonic_max_circle_radius)
         keep = ~dropped[us_circle_sensor]
         us_centres, us_radii = us_centres[keep], us_radii[keep]

@@ -246,6 +246,30 @@ def arcs_explained(
     return out
 
 
+def expected_echoes(array: UltrasonicArray, pose: ArrayLike, centres: ArrayLike, radii: ArrayLike) -> FloatArray:
+    """(S,) the range [m] each sensor would echo at from the given circles alone (world frame,
+    centres (K, 2), radii (K,)): the nearest point of any circle inside the cone, +inf where no
+    circle reaches into it. A circle whose centre bearing b is inside the cone (half-angle h)
+    echoes at rho - R; beyond it, the cone's edge ray, phi = |b| - h off the centre's direction,
+    meets the circle at rho cos(phi) - sqrt(R^2 - rho^2 sin^2(phi)) if rho sin(phi) <= R."""
+    c = np.asarray(centres, dtype=float).reshape(-1, 2)
+    rad = np.asarray(radii, dtype=float).reshape(-1)
+    out = np.full(len(array), np.inf)
+    if c.shape[0] == 0 or len(array) == 0:
+        return out
+    poses = array.sensor_poses(pose)
+    rel = c[:, None, :] - poses[None, :, :2]  # (K, S, 2)
+    rho = np.hypot(rel[..., 0], rel[..., 1])
+    bearing = np.arctan2(rel[..., 1], rel[..., 0]) - poses[None, :, 2]
+    bearing = np.abs((bearing + np.pi) % (2.0 * np.pi) - np.pi)
+    phi = np.maximum(bearing - array.half_angles[None, :], 0.0)
+    off = rho * np.sin(np.minimum(phi, np.pi / 2))
+    reach = (off <= rad[:, None]) & (phi < np.pi / 2)
+    along = rho * np.cos(phi) - np.sqrt(np.maximum(rad[:, None] ** 2 - off**2, 0.0))
+    echo = np.where(reach, np.maximum(along, 0.0), np.inf)
+    return np.asarray(echo.min(axis=0), dtype=float)
+
+
 def arc_circles(
     array: UltrasonicArray, ranges: ArrayLike, pose: ArrayLike, max_radius: float
 ) -> tuple[FloatArray, FloatArray, IntArray]:

@@ -100,6 +100,30 @@ def test_arcs_the_camera_explains_are_dropped() -> None:
     assert alone.last.ultrasonic_points.shape == (18, 2)
 
 
+def test_between_camera_frames_the_located_track_explains_the_arcs() -> None:
+    # the camera runs at half the loop's rate: in the cycles without a frame, the echoes of the
+    # obstacle it located are its track's, not new obstacles as wide as the cones
+    pp = pipeline()
+    view = (0.25, 0.0)
+    truth = (2.375, 0.0)
+    cam = near_side(truth, 0.3, view)
+    readings = {**NONE, "front_left": 1.71, "front_right": 1.71}
+    for k in range(8):
+        if k % 2 == 0 or k < 2:  # two frames in a row confirm the track
+            out = pp.update(k * DT, [0.0, 0.0, 0.0], readings, cam, camera_visible=fan(view, 0.0), camera_viewpoint=view)
+        else:
+            out = pp.update(k * DT, [0.0, 0.0, 0.0], readings)
+            assert pp.last.dropped_arcs.tolist() == [True, True, False, False]
+            assert pp.last.centres.shape == (0, 2)
+    assert len(out) == 1 and out.center[0] == pytest.approx(truth, abs=0.1)
+    assert pp.stats["arcs_explained_by_tracks"] == 6
+    # an echo the track does not account for (something nearer) still makes an obstacle
+    for k in range(8, 10):
+        out = pp.update(k * DT, [0.0, 0.0, 0.0], {**readings, "front_left": 1.0})
+    assert pp.last.dropped_arcs.tolist() == [False, True, False, False]
+    assert len(out) > 1
+
+
 def test_camera_forgets_what_it_no_longer_sees_where_it_looks() -> None:
     pp = pipeline(tracker=TrackerParams(miss_limit=3))
     view = (0.25, 0.0)

@@ -15,6 +15,7 @@ from robotd.perception.ultrasonic import (
     arcs_explained,
     beam_free,
     beam_points,
+    expected_echoes,
     free_space_limits,
 )
 
@@ -145,3 +146,48 @@ def test_no_arc_circles_without_echoes() -> None:
     assert centres.shape == (0, 2) and radii.shape == (0,) and sensor.shape == (0,)
     with pytest.raises(ValueError):
         arc_circles(array(), [1.0], POSE, 0.0)
+
+
+def _ray_cast_echo(arr: UltrasonicArray, pose: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> float:
+    """The nearest circle point over 20001 rays across the cone (the brute-force yardstick)."""
+    sx, sy, yaw = arr.sensor_poses(pose)[0]
+    a = yaw + np.linspace(-arr.half_angles[0], arr.half_angles[0], 20001)
+    u = np.column_stack([np.cos(a), np.sin(a)])
+    best = math.inf
+    for c, r in zip(centres, radii, strict=True):
+        rel = c - np.array([sx, sy])
+        b = u @ rel
+        disc = b * b - (rel @ rel - r * r)
+        t = b - np.sqrt(np.where(disc >= 0, disc, np.nan))
+        hit = np.isfinite(t) & (t >= 0)
+        if hit.any():
+            best = min(best, float(t[hit].min()))
+    return best
+
+
+@pytest.mark.parametrize(
+    "centre, radius",
+    [
+        ((0.9, 4.375), 0.3),  # straight ahead: rho - R
+        ((1.6, 4.375), 0.3),  # centre outside the cone (19 deg off), the circle reaches in
+        ((1.4, 3.6), 0.45),  # close and large, centre outside the cone
+        ((2.5, 4.0), 0.2),  # nowhere near the cone
+        ((0.2, 6.0), 1.0),
+    ],
+)
+def test_expected_echo_is_the_nearest_circle_point_inside_the_cone(centre: tuple[float, float], radius: float) -> None:
+    arr = array()
+    c, r = np.array([centre]), np.array([radius])
+    want = _ray_cast_echo(arr, POSE, c, r)
+    got = float(expected_echoes(arr, POSE, c, r)[0])
+    if math.isinf(want):
+        assert math.isinf(got)
+    else:
+        assert got == pytest.approx(want, abs=2e-3)
+
+
+def test_expected_echo_of_several_circles_is_the_nearest() -> None:
+    arr = array()
+    c, r = np.array([[0.9, 4.375], [1.6, 3.6], [0.9, 3.0]]), np.array([0.3, 0.3, 0.1])
+    assert float(expected_echoes(arr, POSE, c, r)[0]) == pytest.approx(_ray_cast_echo(arr, POSE, c, r), abs=2e-3)
+    assert math.isinf(float(expected_echoes(arr, POSE, np.zeros((0, 2)), np.zeros(0))[0]))
