@@ -3,7 +3,8 @@ simulated sensors and the daemon's own parsing and perception code.
 
 Every control period, in simulated time:
 - the four ultrasonic twins ray-cast the World and emit A02YYUW bytes, which go through
-  hal.ultrasonic's parser (UltrasonicPort.feed) exactly as bytes from a serial port would;
+  hal.ultrasonic's parser (UltrasonicPort.feed) exactly as bytes from a serial port would, its
+  plausibility checks fed with the encoders' twist and perception's doubts, as the daemon does;
 - the camera twin renders the robot's view, JPEG-encodes it as the MJPEG stream does, and the
   decoded frame goes through robotd.perception.camera_obstacles (floor segmentation, IPM);
 - robotd.perception.pipeline fuses both into tracked circles; the map's border walls (known) are
@@ -26,6 +27,7 @@ from hal.ultrasonic import UltrasonicConfig, UltrasonicDriver, paper_layout
 from robotd.perception.camera_model import CameraModel
 from robotd.perception.camera_obstacles import CameraObstacleDetector
 from robotd.perception.pipeline import PerceptionPipeline
+from robotd.planning.kinematics import wheels_to_twist
 from robotd.planning.obstacles import ObstacleSet
 
 from .nav_episode import Perceived, Perception, register_perception
@@ -46,6 +48,9 @@ def sensors_perception(world: World, seed: int) -> Perception:
     walls = wall_obstacles(world.width, world.height)
 
     def observe(w: World) -> Perceived:
+        speeds = w.encoder_speeds()
+        v, omega = (float(x) for x in wheels_to_twist(speeds, 0.5 * w.robot.track_width))
+        driver.motion(w.time, v, omega)  # as the daemon: the plausibility checks judge with the twist
         for name, data in twin.frames().items():
             driver.ports[name].feed(data, now=w.time)
         image = renderer.render(view_of(w))
@@ -54,7 +59,8 @@ def sensors_perception(world: World, seed: int) -> Perception:
         frame = image if decoded is None else np.asarray(decoded, dtype=np.uint8)  # as if the JPEG were lossless
         detection = detector.detect(frame, w.robot_pose)
         obstacles = pipeline.update_with_detection(w.time, w.robot_pose, driver.ranges(now=w.time), detection)
-        return Perceived(w.robot_pose, w.encoder_speeds(), ObstacleSet.concat([obstacles, walls]))
+        driver.cross_check(pipeline.doubts)
+        return Perceived(w.robot_pose, speeds, ObstacleSet.concat([obstacles, walls]))
 
     return observe
 
