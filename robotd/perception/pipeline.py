@@ -53,7 +53,7 @@ from .ultrasonic import (
     beam_points,
     camera_disagreement,
     centres_in_cones,
-    expected_echoes,
+    explaining_circles,
 )
 
 FloatArray = NDArray[np.float64]
@@ -232,16 +232,20 @@ class PerceptionPipeline:
         dropped = np.zeros(len(self.array), dtype=bool)
         if cam is not None and cam.shape[0] and us_points.shape[0]:
             dropped = arcs_explained(self.array, ranges, pose_arr, cam, p.camera_explains_tolerance)
-        # an obstacle the camera located stays located between camera frames (5 fps against a
-        # 10 Hz loop): an echo its track accounts for is dropped as well, or every other cycle the
-        # arc, as wide as the cone, adds circles beside it that close the passages it leaves
-        located_c, located_r = self.tracker.located_tracks(p.track_located_max_age)
-        echo = self.array.echoes(ranges)
-        expected = expected_echoes(self.array, pose_arr, located_c, located_r)
-        by_tracks = echo & (np.abs(np.where(echo, expected, np.inf) - np.where(echo, ranges, 0.0))
-                            <= p.camera_explains_tolerance)
+        # an echo that a still track accounts for is that track seen again, not a new obstacle as
+        # wide as the cone: between camera frames (5 fps against a 10 Hz loop) the arcs on what
+        # the camera located grew circles beside it; turning, a disc at the cone's edge smeared
+        # its arc along the turn; in a corridor, the cone's edges meet the side walls at 4 m and
+        # the arc closed the corridor behind the robot
+        # (an approaching echo, with a range rate, is no still track's: it keeps its arc and hint)
+        rates = self._range_rates(t, ranges, pose_arr)
+        ids, still_c, still_r = self.tracker.still_tracks()
+        which = explaining_circles(self.array, np.where(np.isfinite(rates), np.nan, ranges), pose_arr, still_c, still_r,
+                                   p.camera_explains_tolerance, p.free_space_margin)
+        by_tracks = which >= 0
         self.stats["arcs_explained_by_tracks"] += int((by_tracks & ~dropped).sum())
         dropped |= by_tracks
+        refreshed = ids[which[by_tracks]]
         us_points = us_points[~dropped[us_sensor]]
         us_centres, us_radii, us_circle_sensor = arc_circles(self.array, ranges, pose_arr, p.ultrasonic_max_circle_radius)
         keep = ~dropped[us_circle_sensor]
@@ -251,7 +255,7 @@ class PerceptionPipeline:
         )
         centres = np.concatenate([cam_centres, us_centres])
         radii = np.concatenate([cam_radii, us_radii])
-        hints = self._hints(self._range_rates(t, ranges, pose_arr), ranges, pose_arr, centres, radii)
+        hints = self._hints(rates, ranges, pose_arr, centres, radii)
         observe_velocity = np.zeros(radii.shape[0], dtype=bool)
         located = np.zeros(radii.shape[0], dtype=bool)
         located[: cam_radii.shape[0]] = True  # a camera circle places the obstacle; an arc only bounds it
@@ -266,7 +270,7 @@ class PerceptionPipeline:
             observe_velocity[: cam_radii.shape[0]] = whole & ~cut
             hints[: cam_radii.shape[0]] = _share_within(hints[: cam_radii.shape[0]], owner)
         visible = self._visibility(ranges, pose_arr, camera_visible if cam is not None else None)
-        obstacles = self.tracker.update(t, centres, radii, visible, observe_velocity, hints, located, partial)
+        obstacles = self.tracker.update(t, centres, radii, visible, observe_velocity, hints, located, partial, refreshed)
         self._cross_check(ranges, pose_arr, cam)
         self._record(t, ranges, us_points, dropped, cam, centres, radii, observe_velocity, obstacles, start, notes)
         if self.last is not None:

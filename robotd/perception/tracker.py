@@ -166,6 +166,7 @@ class ObstacleTracker:
         velocity_hint: ArrayLike | None = None,
         located: ArrayLike | None = None,
         partial: ArrayLike | None = None,
+        refreshed: ArrayLike | None = None,
     ) -> ObstacleSet:
         """Advance to time t [s] with this cycle's detections and return `obstacles()`.
 
@@ -180,7 +181,10 @@ class ObstacleTracker:
         sensor's view (a camera cluster at the image's border), so neither its centre nor its
         radius is the obstacle's: it is associated anywhere within a track's radius (+ gate), it
         moves the track only as far as needed to cover it, never shrinks it, and gives no
-        velocity. Bad rows (non-finite, negative radius) are dropped and counted in `stats`; a bad or
+        velocity; refreshed: ids of tracks (`Track.id`, as `still_tracks` gives them) that a
+        measurement re-observed this cycle without placing them (an ultrasonic echo at the range
+        the track explains): they count as seen, nothing else changes. Bad rows (non-finite,
+        negative radius) are dropped and counted in `stats`; a bad or
         backwards time is counted and treated as no elapsed time.
         """
         if not np.isfinite(t):
@@ -225,6 +229,10 @@ class ObstacleTracker:
                 self._misses[unmatched[seen]] += 1
             else:
                 self.stats["bad_visibility"] += 1
+        if refreshed is not None:
+            again = np.isin(self._id, np.asarray(refreshed, dtype=np.int64).reshape(-1)) & ~matched
+            self._last_seen[again] = t
+            self.stats["refreshed"] += int(again.sum())
         self._forget(t)
         new = track_for_det < 0
         self._spawn(c[new], r[new], t, hint[new], loc[new])
@@ -471,6 +479,14 @@ class ObstacleTracker:
             )
             for i in range(len(self))
         ]
+
+    def still_tracks(self) -> tuple[NDArray[np.int64], FloatArray, FloatArray]:
+        """Confirmed tracks reported static: ids (L,), centres (L, 2) [m] at the last update's
+        time, world frame, and radii (L,) [m] (no margin)."""
+        if self._t is None or len(self) == 0:
+            return np.zeros(0, dtype=np.int64), np.zeros((0, 2)), np.zeros(0)
+        keep = self._confirmed & ~np.any(self.reported_velocity() != 0.0, axis=1)
+        return self._id[keep].copy(), self._pos[keep].copy(), self._radius[keep].copy()
 
     def located_tracks(self, max_age: float) -> tuple[FloatArray, FloatArray]:
         """Confirmed tracks reported static whose place a locating detection (a camera cluster,

@@ -246,17 +246,17 @@ def arcs_explained(
     return out
 
 
-def expected_echoes(array: UltrasonicArray, pose: ArrayLike, centres: ArrayLike, radii: ArrayLike) -> FloatArray:
-    """(S,) the range [m] each sensor would echo at from the given circles alone (world frame,
-    centres (K, 2), radii (K,)): the nearest point of any circle inside the cone, +inf where no
-    circle reaches into it. A circle whose centre bearing b is inside the cone (half-angle h)
-    echoes at rho - R; beyond it, the cone's edge ray, phi = |b| - h off the centre's direction,
-    meets the circle at rho cos(phi) - sqrt(R^2 - rho^2 sin^2(phi)) if rho sin(phi) <= R."""
+def _cone_reach(
+    array: UltrasonicArray, pose: ArrayLike, centres: ArrayLike, radii: ArrayLike
+) -> tuple[FloatArray, FloatArray, BoolArray]:
+    """(K, S) per circle and sensor: the distance [m] to the circle's nearest point inside the
+    cone (+inf where the circle does not reach into it), the distance rho to its centre, and
+    whether the centre lies inside the cone.
+    A circle whose centre bearing b is inside the cone (half-angle h) is nearest at rho - R;
+    beyond it, the cone's edge ray, phi = |b| - h off the centre's direction, meets the circle at
+    rho cos(phi) - sqrt(R^2 - rho^2 sin^2(phi)) if rho sin(phi) <= R."""
     c = np.asarray(centres, dtype=float).reshape(-1, 2)
     rad = np.asarray(radii, dtype=float).reshape(-1)
-    out = np.full(len(array), np.inf)
-    if c.shape[0] == 0 or len(array) == 0:
-        return out
     poses = array.sensor_poses(pose)
     rel = c[:, None, :] - poses[None, :, :2]  # (K, S, 2)
     rho = np.hypot(rel[..., 0], rel[..., 1])
@@ -266,8 +266,46 @@ def expected_echoes(array: UltrasonicArray, pose: ArrayLike, centres: ArrayLike,
     off = rho * np.sin(np.minimum(phi, np.pi / 2))
     reach = (off <= rad[:, None]) & (phi < np.pi / 2)
     along = rho * np.cos(phi) - np.sqrt(np.maximum(rad[:, None] ** 2 - off**2, 0.0))
-    echo = np.where(reach, np.maximum(along, 0.0), np.inf)
-    return np.asarray(echo.min(axis=0), dtype=float)
+    return np.where(reach, np.maximum(along, 0.0), np.inf), rho, phi == 0.0
+
+
+def expected_echoes(array: UltrasonicArray, pose: ArrayLike, centres: ArrayLike, radii: ArrayLike) -> FloatArray:
+    """(S,) the range [m] each sensor would echo at from the given circles alone (world frame,
+    centres (K, 2), radii (K,)): the nearest point of any circle inside the cone, +inf where no
+    circle reaches into it."""
+    if np.asarray(radii).size == 0 or len(array) == 0:
+        return np.full(len(array), np.inf)
+    near, _, _ = _cone_reach(array, pose, centres, radii)
+    return np.asarray(near.min(axis=0), dtype=float)
+
+
+def explaining_circles(
+    array: UltrasonicArray, ranges: ArrayLike, pose: ArrayLike, centres: ArrayLike, radii: ArrayLike,
+    tolerance: float, margin: float,
+) -> IntArray:
+    """(S,) for every echo the index of a circle (world frame, centres (K, 2), radii (K,) [m])
+    that can have caused it, -1 for none: the circle reaches into the cone and holds a point at
+    the measured range (within tolerance): its nearest point inside the cone no farther than
+    range + tolerance, its farthest no nearer than range - tolerance; and the echo does not show
+    its centre free (`beam_free_by_sensor` with this margin). Circles fitted to an arc are its
+    chord circles, whose nearest point lies about their radius short of the range; a camera
+    circle's nearest point is the surface itself. Of several, the one nearest the sensor."""
+    r = np.asarray(ranges, dtype=float)
+    out = np.full(len(array), -1, dtype=np.intp)
+    echo = array.echoes(r)
+    if np.asarray(radii).size == 0 or not echo.any():
+        return out
+    near, rho, centre_inside = _cone_reach(array, pose, centres, radii)
+    far = rho + np.asarray(radii, dtype=float).reshape(-1, 1)
+    rr = np.where(echo, r, np.nan)[None, :]
+    limit = free_space_limits(array, r, margin)[None, :]
+    with np.errstate(invalid="ignore"):
+        freed = centre_inside & (rho >= array.min_range[None, :]) & (rho <= limit)
+        holds = (near <= rr + tolerance) & (far >= rr - tolerance) & ~freed
+    best = np.argmin(np.where(holds, near, np.inf), axis=0)
+    found = holds[best, np.arange(len(array))]
+    out[found] = best[found]
+    return out
 
 
 def arc_circles(

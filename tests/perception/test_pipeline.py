@@ -12,6 +12,7 @@ from hal.ultrasonic import paper_layout
 from robotd.perception.camera_obstacles import CameraDetection
 from robotd.perception.pipeline import PerceptionParams, PerceptionPipeline
 from robotd.perception.tracker import TrackerParams
+from robotd.planning.obstacles import ObstacleSet
 
 DT = 0.1
 NONE = {"front_left": math.inf, "front_right": math.inf, "left": math.inf, "right": math.inf}
@@ -93,11 +94,16 @@ def test_arcs_the_camera_explains_are_dropped() -> None:
     assert pp.last.ultrasonic_points.shape == (0, 2)
     assert len(out) == 1
     assert out.center[0] == pytest.approx(truth, abs=0.1)
-    # without the camera the same echoes make (wider) obstacles of their own
+    # without the camera the same echoes make (wider) obstacles of their own, which explain
+    # the same echoes from then on
     alone = pipeline()
-    for k in range(3):
+    out = alone.update(0.0, [0.0, 0.0, 0.0], readings)
+    arcs = alone.last.ultrasonic_points
+    assert arcs.shape == (18, 2)
+    for k in range(1, 4):
         out = alone.update(k * DT, [0.0, 0.0, 0.0], readings)
-    assert alone.last.ultrasonic_points.shape == (18, 2)
+    assert covered(arcs, out.center, out.semi_axes[:, 0])
+    assert alone.last.dropped_arcs.tolist() == [True, True, False, False]
 
 
 def test_between_camera_frames_the_located_track_explains_the_arcs() -> None:
@@ -122,6 +128,58 @@ def test_between_camera_frames_the_located_track_explains_the_arcs() -> None:
         out = pp.update(k * DT, [0.0, 0.0, 0.0], {**readings, "front_left": 1.0})
     assert pp.last.dropped_arcs.tolist() == [False, True, False, False]
     assert len(out) > 1
+
+
+def _sonar(pp: PerceptionPipeline, pose: list[float], discs: list[tuple[float, float, float]]) -> dict[str, float]:
+    """Every sensor's echo from discs (x, y, r) by casting 601 rays across its cone (inf: none in range)."""
+    out = {}
+    for name, (sx, sy, yaw), half, top in zip(pp.array.names, pp.array.sensor_poses(pose), pp.array.half_angles,
+                                              pp.array.max_range, strict=True):
+        a = yaw + np.linspace(-half, half, 601)
+        best = math.inf
+        for cx, cy, r in discs:
+            rel = np.array([cx - sx, cy - sy])
+            b = np.cos(a) * rel[0] + np.sin(a) * rel[1]
+            disc = b * b - (rel @ rel - r * r)
+            t = b - np.sqrt(np.where(disc >= 0, disc, np.nan))
+            hit = t[np.isfinite(t) & (t >= 0)]
+            best = min(best, float(hit.min()) if hit.size else math.inf)
+        out[name] = best if best <= top else math.inf
+    return out
+
+
+def _spread(out: ObstacleSet, centre: tuple[float, float]) -> float:
+    return float(np.max(np.hypot(out.center[:, 0] - centre[0], out.center[:, 1] - centre[1]) + out.semi_axes[:, 0]))
+
+
+def test_turning_in_front_of_a_disc_does_not_smear_its_arc() -> None:
+    # ultrasound only: a disc 2.5 m ahead; standing, the front arcs cover the cones at its range;
+    # turning in place by 0.5 rad, every new echo is the disc's track seen again, not a new arc
+    disc = (2.5, 0.0, 0.3)
+    pp = pipeline()
+    for k in range(5):
+        out = pp.update(k * DT, [0.0, 0.0, 0.0], _sonar(pp, [0.0, 0.0, 0.0], [disc]))
+    standing = _spread(out, disc[:2])
+    for k in range(5, 16):
+        yaw = 0.05 * (k - 4)
+        out = pp.update(k * DT, [0.0, 0.0, yaw], _sonar(pp, [0.0, 0.0, yaw], [disc]))
+    assert pp.stats["arcs_explained_by_tracks"] > 0
+    assert _spread(out, disc[:2]) <= standing + 0.05, (standing, _spread(out, disc[:2]))
+    # a second disc nearer in the cone is no track's echo: it is perceived
+    near = (1.2, 0.25, 0.2)
+    for k in range(16, 19):
+        out = pp.update(k * DT, [0.0, 0.0, 0.5], _sonar(pp, [0.0, 0.0, 0.5], [disc, near]))
+    assert np.min(np.hypot(out.center[:, 0] - near[0], out.center[:, 1] - near[1])) < 0.3
+
+
+def test_an_explained_echo_keeps_its_track_alive() -> None:
+    # a wall seen only by the left sensor, robot standing: the echo is the track's every cycle
+    # (no new arc) and the track outlives max_age, as long as the echo goes on
+    pp = pipeline(tracker=TrackerParams(max_age=1.0))
+    for k in range(40):
+        out = pp.update(k * DT, [0.0, 0.0, 0.0], {**NONE, "left": 1.0})
+    assert len(out) >= 1 and pp.tracker.stats["refreshed"] > 0
+    assert np.all(np.abs(out.center[:, 1] - 1.2) < 0.15)
 
 
 def test_camera_forgets_what_it_no_longer_sees_where_it_looks() -> None:

@@ -16,6 +16,7 @@ from robotd.perception.ultrasonic import (
     beam_free,
     beam_points,
     expected_echoes,
+    explaining_circles,
     free_space_limits,
 )
 
@@ -191,3 +192,22 @@ def test_expected_echo_of_several_circles_is_the_nearest() -> None:
     c, r = np.array([[0.9, 4.375], [1.6, 3.6], [0.9, 3.0]]), np.array([0.3, 0.3, 0.1])
     assert float(expected_echoes(arr, POSE, c, r)[0]) == pytest.approx(_ray_cast_echo(arr, POSE, c, r), abs=2e-3)
     assert math.isinf(float(expected_echoes(arr, POSE, np.zeros((0, 2)), np.zeros(0))[0]))
+
+
+def test_explaining_circles_hold_a_point_at_the_echo_in_the_cone() -> None:
+    arr = array()
+    # sensor at (0.9, 2.375) looking +y; an echo at 2.0 m
+    c = np.array([[0.9, 4.6], [0.9, 3.2], [3.0, 4.4], [1.2, 4.3]])  # surface at 2.0; 0.6 short; outside; chord circle
+    r = np.array([0.225, 0.2, 0.3, 0.2])
+    assert explaining_circles(arr, [2.0], POSE, c[[0]], r[[0]], 0.15, 0.15).tolist() == [0]
+    assert explaining_circles(arr, [2.0], POSE, c[[1]], r[[1]], 0.15, 0.15).tolist() == [-1]  # short of the echo
+    assert explaining_circles(arr, [2.0], POSE, c[[2]], r[[2]], 0.15, 0.15).tolist() == [-1]  # not in the cone
+    assert explaining_circles(arr, [2.0], POSE, c[[3]], r[[3]], 0.15, 0.15).tolist() == [0]  # its nearest point 0.2 short
+    assert explaining_circles(arr, [2.0], POSE, c, r, 0.15, 0.15).tolist() == [3]  # of two, the nearer
+    assert explaining_circles(arr, [3.0], POSE, c[[0]], r[[0]], 0.15, 0.15).tolist() == [-1]  # an echo beyond it
+    assert explaining_circles(arr, [math.inf], POSE, c, r, 0.15, 0.15).tolist() == [-1]  # no echo, nothing explained
+    # an echo that shows the circle's centre free cannot be its echo, though the circle reaches it
+    big = np.array([[0.9, 3.6]]), np.array([0.8])
+    assert explaining_circles(arr, [2.0], POSE, *big, 0.15, 0.15).tolist() == [-1]
+    assert explaining_circles(arr, [1.3], POSE, *big, 0.15, 0.15).tolist() == [0]  # inside it, beyond the free part
+    assert explaining_circles(arr, [0.5], POSE, *big, 0.15, 0.15).tolist() == [0]
