@@ -413,6 +413,7 @@ def percentile(values: list[float], q: float) -> float:
     return float(np.percentile(np.asarray(values, dtype=float), q))
 
 
+@pytest.mark.hil_core
 def test_calibration_sets_the_rates_from_the_measured_step(calibration: Calibration, record_property: Any) -> None:
     """The bench's rates follow from the measured step as stated in hil_calibration (calibrated),
     or are the shipped 10 Hz and ODrive defaults (native); the figures go to the JUnit report."""
@@ -437,6 +438,7 @@ def test_calibration_sets_the_rates_from_the_measured_step(calibration: Calibrat
     assert rates.limits.omega_max * period <= hil_calibration.TURN_PER_PERIOD + 1e-3
 
 
+@pytest.mark.hil_core
 def test_drive_start_to_goal_without_collision_reported_over_zenoh(bench: Bench) -> None:
     """drive: hil_field.toml from its start to its goal, around the obstacle; python-can's logger
     records the bus meanwhile (checked by the next test)."""
@@ -482,6 +484,7 @@ def test_drive_start_to_goal_without_collision_reported_over_zenoh(bench: Bench)
     }
 
 
+@pytest.mark.hil_core
 def test_bus_traffic_set_input_vel_at_the_control_rate_and_heartbeats_from_both_nodes(bench: Bench) -> None:
     """bus traffic, from the candump-format file python-can's logger wrote during the drive."""
     assert bench.drive_record is not None, "the drive scenario left no record"
