@@ -232,12 +232,8 @@ class PerceptionPipeline:
         dropped = np.zeros(len(self.array), dtype=bool)
         if cam is not None and cam.shape[0] and us_points.shape[0]:
             dropped = arcs_explained(self.array, ranges, pose_arr, cam, p.camera_explains_tolerance)
-        # an echo that a still track accounts for is that track seen again, not a new obstacle as
-        # wide as the cone: between camera frames (5 fps against a 10 Hz loop) the arcs on what
-        # the camera located grew circles beside it; turning, a disc at the cone's edge smeared
-        # its arc along the turn; in a corridor, the cone's edges meet the side walls at 4 m and
-        # the arc closed the corridor behind the robot
-        # (an approaching echo, with a range rate, is no still track's: it keeps its arc and hint)
+        # an echo a still track can have caused is that track seen again, not a new arc as wide
+        # as the cone (docs/perception.md); an approaching echo (a range rate) keeps its arc
         rates = self._range_rates(t, ranges, pose_arr)
         ids, still_c, still_r = self.tracker.still_tracks()
         which = explaining_circles(self.array, np.where(np.isfinite(rates), np.nan, ranges), pose_arr, still_c, still_r,

@@ -485,8 +485,11 @@ class ObstacleTracker:
         time, world frame, and radii (L,) [m] (no margin)."""
         if self._t is None or len(self) == 0:
             return np.zeros(0, dtype=np.int64), np.zeros((0, 2)), np.zeros(0)
-        keep = self._confirmed & ~np.any(self.reported_velocity() != 0.0, axis=1)
+        keep = self._still()
         return self._id[keep].copy(), self._pos[keep].copy(), self._radius[keep].copy()
+
+    def _still(self) -> BoolArray:
+        return np.asarray(self._confirmed & ~np.any(self.reported_velocity() != 0.0, axis=1), dtype=bool)
 
     def located_tracks(self, max_age: float) -> tuple[FloatArray, FloatArray]:
         """Confirmed tracks reported static whose place a locating detection (a camera cluster,
@@ -496,8 +499,7 @@ class ObstacleTracker:
         sensor and its centre)."""
         if self._t is None or len(self) == 0:
             return np.zeros((0, 2)), np.zeros(0)
-        still = ~np.any(self.reported_velocity() != 0.0, axis=1)
-        keep = self._confirmed & still & (self._t - self._located_t <= max_age)
+        keep = self._still() & (self._t - self._located_t <= max_age)
         return self._pos[keep].copy(), self._radius[keep].copy()
 
     def velocity_estimates(self) -> FloatArray:

@@ -269,16 +269,6 @@ def _cone_reach(
     return np.where(reach, np.maximum(along, 0.0), np.inf), rho, phi == 0.0
 
 
-def expected_echoes(array: UltrasonicArray, pose: ArrayLike, centres: ArrayLike, radii: ArrayLike) -> FloatArray:
-    """(S,) the range [m] each sensor would echo at from the given circles alone (world frame,
-    centres (K, 2), radii (K,)): the nearest point of any circle inside the cone, +inf where no
-    circle reaches into it."""
-    if np.asarray(radii).size == 0 or len(array) == 0:
-        return np.full(len(array), np.inf)
-    near, _, _ = _cone_reach(array, pose, centres, radii)
-    return np.asarray(near.min(axis=0), dtype=float)
-
-
 def explaining_circles(
     array: UltrasonicArray, ranges: ArrayLike, pose: ArrayLike, centres: ArrayLike, radii: ArrayLike,
     tolerance: float, margin: float,

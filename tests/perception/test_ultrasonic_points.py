@@ -11,11 +11,11 @@ from hal.ultrasonic import UltrasonicSensorConfig, paper_layout
 from robotd.description import MountPose
 from robotd.perception.ultrasonic import (
     UltrasonicArray,
+    _cone_reach,
     arc_circles,
     arcs_explained,
     beam_free,
     beam_points,
-    expected_echoes,
     explaining_circles,
     free_space_limits,
 )
@@ -176,22 +176,21 @@ def _ray_cast_echo(arr: UltrasonicArray, pose: np.ndarray, centres: np.ndarray, 
         ((0.2, 6.0), 1.0),
     ],
 )
-def test_expected_echo_is_the_nearest_circle_point_inside_the_cone(centre: tuple[float, float], radius: float) -> None:
+def test_cone_reach_is_the_nearest_circle_point_inside_the_cone(centre: tuple[float, float], radius: float) -> None:
     arr = array()
     c, r = np.array([centre]), np.array([radius])
     want = _ray_cast_echo(arr, POSE, c, r)
-    got = float(expected_echoes(arr, POSE, c, r)[0])
+    got = float(_cone_reach(arr, POSE, c, r)[0].min(axis=0)[0])
     if math.isinf(want):
         assert math.isinf(got)
     else:
         assert got == pytest.approx(want, abs=2e-3)
 
 
-def test_expected_echo_of_several_circles_is_the_nearest() -> None:
+def test_cone_reach_of_several_circles_is_the_nearest() -> None:
     arr = array()
     c, r = np.array([[0.9, 4.375], [1.6, 3.6], [0.9, 3.0]]), np.array([0.3, 0.3, 0.1])
-    assert float(expected_echoes(arr, POSE, c, r)[0]) == pytest.approx(_ray_cast_echo(arr, POSE, c, r), abs=2e-3)
-    assert math.isinf(float(expected_echoes(arr, POSE, np.zeros((0, 2)), np.zeros(0))[0]))
+    assert float(_cone_reach(arr, POSE, c, r)[0].min(axis=0)[0]) == pytest.approx(_ray_cast_echo(arr, POSE, c, r), abs=2e-3)
 
 
 def test_explaining_circles_hold_a_point_at_the_echo_in_the_cone() -> None:
