@@ -15,7 +15,8 @@ which slides along a wall with the robot rather than with the obstacle) correct 
 A velocity is reported only when it is significant: the track has `velocity_min_hits` detections,
 and the speed is at least `static_speed` and at least `velocity_significance` standard deviations
 of its estimate; otherwise the obstacle is reported static (velocity exactly 0). With
-`keep_moving` (off by default) a track once reported moving keeps its filtered velocity while that stays at least `static_speed`: evidence
+`keep_moving` (on by default) a track whose velocity was significant in `keep_moving_after`
+cycles in a row with a velocity-observing detection keeps its filtered velocity while that stays at least `static_speed`: evidence
 that it stopped is a slow estimate, not an uncertain one (a crosser seen only in pieces, or by
 position-only detections, gets no velocity information, and the growing uncertainty alone
 would report it standing while it drives on).
@@ -75,8 +76,12 @@ class TrackerParams(BaseModel):
         "velocity [m]: another fit of the same obstacle (a whole arc vs a visible half) moves its centre, not the obstacle",
     )
     keep_moving: bool = Field(
-        False, description="a track once reported moving keeps its filtered velocity while that is >= static_speed "
-        "(off by default: env3 in sensors mode timed out with it on, not yet understood)",
+        True, description="a track reported moving for keep_moving_after cycles in a row keeps its filtered velocity "
+        "while that is >= static_speed",
+    )
+    keep_moving_after: int = Field(
+        10, ge=1, le=1000, description="cycles in a row with a significant velocity that a detection observed "
+        "before keep_moving holds it (a static obstacle's false velocity lasts a few cycles)",
     )
     cover_tolerance: float = Field(
         0.25, ge=0, le=5, description="a detection smaller than its track by more than velocity_size_jump that lies "
@@ -146,6 +151,8 @@ class ObstacleTracker:
         self._hint_t = np.full(n, -np.inf)
         self._located_t = np.full(n, -np.inf)
         self._moving = np.zeros(n, dtype=bool)
+        self._significant_run = np.zeros(n, dtype=np.int64)
+        self._observed = np.zeros(n, dtype=bool)
 
     def reset(self) -> None:
         """Forget every track (e.g. after the robot was relocalised)."""
@@ -209,7 +216,9 @@ class ObstacleTracker:
         self._predict(dt)
         det_for_track, track_for_det = self._associate(c, r, part)
         matched = det_for_track >= 0
+        self._observed = np.zeros(len(self), dtype=bool)  # a detection observed the track's velocity
         if matched.any():
+            self._observed[matched] = obs_vel[det_for_track[matched]] & ~part[det_for_track[matched]]
             part = part.copy()
             rows, dets = np.flatnonzero(matched), det_for_track[matched]
             view = obs_vel[dets]  # whole clusters only: arcs and a split cluster's pieces keep their update
@@ -374,10 +383,15 @@ class ObstacleTracker:
         self.stats["partial_detections"] += int(idx.size)
 
     def _update_moving(self) -> None:
-        """A track seen moving (significant velocity) stays moving while its filtered speed is at
-        least static_speed: evidence that it stopped is a slow estimate, not an uncertain one."""
+        """A track seen moving (a significant velocity in keep_moving_after cycles in a row whose
+        detections observed it) stays moving while its filtered speed is at least static_speed:
+        evidence that it stopped is a slow estimate, not an uncertain one."""
+        pr = self.params
         speed = np.hypot(self._vel[:, 0], self._vel[:, 1])
-        self._moving = (self._moving | self._significant()) & (speed >= self.params.static_speed) & self.params.keep_moving
+        significant = self._significant()
+        self._significant_run = np.where(significant, self._significant_run + self._observed, 0)
+        established = significant & (self._significant_run >= pr.keep_moving_after)
+        self._moving = (self._moving | established) & (speed >= pr.static_speed) & pr.keep_moving
 
     def _significant(self) -> BoolArray:
         pr = self.params
@@ -425,6 +439,8 @@ class ObstacleTracker:
         self._hint_t = np.concatenate([self._hint_t, np.where(has, t, -np.inf)])
         self._located_t = np.concatenate([self._located_t, np.where(loc, t, -np.inf)])
         self._moving = np.concatenate([self._moving, np.zeros(n, dtype=bool)])
+        self._significant_run = np.concatenate([self._significant_run, np.zeros(n, dtype=np.int64)])
+        self._observed = np.concatenate([self._observed, np.zeros(n, dtype=bool)])
         self.stats["spawned"] += n
         if len(self) > pr.max_tracks:
             self.stats["track_overflow"] += len(self) - pr.max_tracks
@@ -433,7 +449,7 @@ class ObstacleTracker:
 
     def _keep(self, idx: np.ndarray) -> None:
         for name in ("_id", "_pos", "_vel", "_cov", "_radius", "_hits", "_misses", "_last_seen", "_confirmed",
-                     "_hint", "_hint_t", "_located_t", "_moving"):
+                     "_hint", "_hint_t", "_located_t", "_moving", "_significant_run", "_observed"):
             setattr(self, name, getattr(self, name)[idx])
 
     # ---------------------------------------------------------------- output

@@ -254,6 +254,27 @@ def test_a_track_seen_moving_stays_moving_until_its_speed_drops() -> None:
     assert np.all(out.velocity[0] == 0.0)
 
 
+def test_a_passing_false_velocity_is_not_kept() -> None:
+    # a static obstacle whose detections jump for a few cycles (another fit of it) reads as moving
+    # for fewer than keep_moving_after cycles: through detections without velocity information it
+    # is reported static once the estimate is uncertain; a track moving for longer keeps it
+    def run(jump_cycles: int) -> np.ndarray:
+        tr = ObstacleTracker(TrackerParams(keep_moving=True, keep_moving_after=10))
+        for k in range(20):
+            tr.update(k * DT, [[3.0, 0.0]], [0.5], everywhere)
+        for k in range(20, 20 + jump_cycles):
+            tr.update(k * DT, [[3.0, 0.06 * (k - 19)]], [0.5], everywhere)
+        reported_moving = bool(np.any(tr.obstacles().velocity[0] != 0.0))
+        assert reported_moving  # the jump did read as a velocity
+        y = 0.06 * jump_cycles
+        for k in range(20 + jump_cycles, 60 + jump_cycles):  # the estimate's uncertainty grows
+            out = tr.update(k * DT, [[3.0, y]], [0.5], everywhere, observe_velocity=[False])
+        return np.asarray(out.velocity[0])
+
+    assert np.all(run(6) == 0.0)
+    assert run(25)[1] > 0.3
+
+
 def test_a_much_smaller_detection_inside_a_track_is_a_partial_view() -> None:
     # a 0.8 m obstacle, then a fit of only its visible half (0.55 m, centre 0.3 m towards the
     # viewer) on alternate cycles: the track neither shrinks nor jumps nor picks up a velocity
