@@ -168,7 +168,8 @@ class ProcessRunner(_PoolRunner):
         return pool
 
     def close(self) -> None:
-        """Stop at once: a plan in progress is abandoned (its process terminated)."""
+        """Stop now: a plan in progress is abandoned (its process terminated, killed after 3 s);
+        returns once the worker is gone."""
         processes = list(getattr(self._pool, "_processes", {}).values())  # no public API before 3.14
         super().close()
         for process in processes:
@@ -179,14 +180,17 @@ class ProcessRunner(_PoolRunner):
 
 
 def _await_exit(process: multiprocessing.process.BaseProcess, timeout: float = 3.0) -> None:
-    """Wait until `process` is gone, killing it if SIGTERM has not ended it within `timeout` s.
-    Polls `is_alive` rather than trusting one `join`: the executor's manager thread may reap
-    the worker concurrently, and a join that loses that race reports the process alive."""
-    for last_resort in (process.kill, None):
-        deadline = time.monotonic() + timeout
-        while process.is_alive() and time.monotonic() < deadline:
-            process.join(0.05)
-        if not process.is_alive() or last_resort is None:
-            return
+    """Wait until `process` is gone, killing it if SIGTERM has not ended it within `timeout` s."""
+    if not _gone_within(process, timeout):
         with contextlib.suppress(Exception):
-            last_resort()
+            process.kill()
+        _gone_within(process, timeout)
+
+
+def _gone_within(process: multiprocessing.process.BaseProcess, timeout: float) -> bool:
+    """Polls `is_alive` rather than trusting one `join`: the executor's manager thread may reap
+    the worker concurrently, and a join that loses that race reports the process alive."""
+    deadline = time.monotonic() + timeout
+    while process.is_alive() and time.monotonic() < deadline:
+        process.join(0.05)
+    return not process.is_alive()
