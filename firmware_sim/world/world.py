@@ -81,11 +81,23 @@ class World:
             )
         self._min_clearance = first
         self._next_check = 0.0
-        # fastest any footprint point can close on any obstacle [m/s]: wheels at 1.5x the motor
-        # limit (disturbance headroom) turning the far corner, plus the fastest obstacle
+        self._speed_bound = self._closing_speed_bound()
+
+    def _closing_speed_bound(self) -> float:
+        """Fastest any footprint point can close on any obstacle [m/s]: wheels at 1.5x the motor
+        limit (disturbance headroom) turning the far corner, plus the fastest obstacle."""
         wheel = 1.5 * self.physics.wheel_speed_max
         corner = wheel * (1.0 + 2.0 * self.robot.circumscribed_radius / self.robot.track_width)
-        self._speed_bound = corner + float(np.max(np.hypot(self._vel0[:, 0], self._vel0[:, 1]), initial=0.0))
+        return corner + float(np.max(np.hypot(self._vel0[:, 0], self._vel0[:, 1]), initial=0.0))
+
+    def add_obstacle(self, spec: CircleSpec | SuperquadricSpec | PolygonSpec) -> None:
+        """Put one more obstacle into the world now, for every sensor twin and the physics (an
+        obstacle that appears mid-run: the reaction benchmark's disc). A moving one moves as if
+        it had from t = 0, like every scenario obstacle."""
+        self.scenario = self.scenario.model_copy(update={"obstacles": [*self.scenario.obstacles, spec]})
+        self._build_obstacles(self.scenario)
+        self._speed_bound = self._closing_speed_bound()
+        self._next_check = self._time  # the skip-ahead bound assumed the old obstacles
 
     # ------------------------------------------------------------------ construction
     def _build_obstacles(self, scenario: Scenario) -> None:

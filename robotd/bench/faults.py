@@ -407,8 +407,11 @@ def cases() -> list[FaultCase]:
         FaultCase("camera_lost", lost, lost_off, STALE, StopKind.CAP, CAMERA_CAP, camera=True, quick=True),
         FaultCase("camera_rejected", resized, resized_off, STALE, StopKind.CAP, CAMERA_CAP, camera=True,
                   depends_on="sensors", note="frames at half the camera model's size, which perception rejects"),
-        FaultCase("cycle_exceptions", _failing_cycles(5), _nothing, ("cycle_error",), quick=True,
-                  note="5 control cycles raise (below control.max_failed_cycles = 10): zero wheels, the loop goes on"),
+        # 8 failed cycles, 0.8 s of zero commands: a stop counts once the command stays zero for
+        # 0.5 s (first_stop), and 5 cycles were exactly that long, so it depended on the first
+        # command after them (accelerating again: no stop, a CI failure under load)
+        FaultCase("cycle_exceptions", _failing_cycles(8), _nothing, ("cycle_error",), quick=True,
+                  note="8 control cycles raise (below control.max_failed_cycles = 10): zero wheels, the loop goes on"),
         FaultCase("cycle_exceptions_persistent", _failing_cycles(None), _nothing, ("cycle_failures",),
                   note="every cycle raises: exit 7 after 10; 'recovered' = the restarted robotd (disarmed) drives"
                   " again on cmd/goal"),

@@ -186,3 +186,18 @@ def test_wall_obstacles_put_the_border_at_pseudo_distance_zero() -> None:
     np.testing.assert_allclose(min_pseudo_distance(border, walls), 0.0, atol=1e-5)
     outside = np.array([[-0.1, 5.0], [10.0, 10.1]])
     assert np.all(min_pseudo_distance(outside, walls) < 0.0)
+
+
+def test_an_obstacle_added_mid_run_is_in_the_rays_the_outlines_and_the_physics() -> None:
+    from firmware_sim.world.scenario import CircleSpec
+
+    w = world()
+    w.step(0.5, [0.0, 0.0])  # the skip-ahead of contact checks is primed on the empty field
+    assert math.isinf(w.raycast(np.array([[2.5, 5.0]]), np.array([0.0]), 10.0)[0])  # the east wall: 17.5 m
+    w.add_obstacle(CircleSpec(shape="circle", center=(4.0, 5.0), radius=0.3))
+    assert w.raycast(np.array([[2.5, 5.0]]), np.array([0.0]), 10.0)[0] == pytest.approx(1.2, abs=1e-6)
+    assert len(w.outlines()) == 1 and w.obstacle_count == 1
+    assert w.clearance() == pytest.approx(4.0 - 0.3 - 2.0 - 0.5 * w.robot.length, abs=0.05)
+    for _ in range(40):  # drive into it
+        w.step(0.1, [0.5, 0.5])
+    assert w.collided
