@@ -81,15 +81,24 @@ def test_camera_obstacle_moving_across_gets_its_velocity() -> None:
     assert pp.last.observe_velocity.all()
 
 
+# an obstacle of radius 0.3 centred 2.0 m ahead of the front sensors, which echo at its face,
+# and what the camera (at VIEW, looking along +x) sees of it
+VIEW = (0.25, 0.0)
+DISC_AHEAD = (2.375, 0.0)
+DISC_ECHOES = {**NONE, "front_left": 1.71, "front_right": 1.71}
+
+
+def with_camera(pp: PerceptionPipeline, t: float, readings: dict[str, float]) -> ObstacleSet:
+    """One cycle of the robot at the origin with a camera frame of the disc ahead."""
+    return pp.update(t, [0.0, 0.0, 0.0], readings, near_side(DISC_AHEAD, 0.3, VIEW),
+                     camera_visible=fan(VIEW, 0.0), camera_viewpoint=VIEW)
+
+
 def test_arcs_the_camera_explains_are_dropped() -> None:
-    # an obstacle of radius 0.3 centred 2.0 m ahead of the front sensors: they echo at its face
     pp = pipeline()
-    view = (0.25, 0.0)
-    truth = (2.375, 0.0)
-    cam = near_side(truth, 0.3, view)
-    readings = {**NONE, "front_left": 1.71, "front_right": 1.71}
+    truth, readings = DISC_AHEAD, DISC_ECHOES
     for k in range(3):
-        out = pp.update(k * DT, [0.0, 0.0, 0.0], readings, cam, camera_visible=fan(view, 0.0), camera_viewpoint=view)
+        out = with_camera(pp, k * DT, readings)
     assert pp.last.dropped_arcs.tolist() == [True, True, False, False]
     assert pp.last.ultrasonic_points.shape == (0, 2)
     assert len(out) == 1
@@ -110,13 +119,10 @@ def test_between_camera_frames_the_located_track_explains_the_arcs() -> None:
     # the camera runs at half the loop's rate: in the cycles without a frame, the echoes of the
     # obstacle it located are its track's, not new obstacles as wide as the cones
     pp = pipeline()
-    view = (0.25, 0.0)
-    truth = (2.375, 0.0)
-    cam = near_side(truth, 0.3, view)
-    readings = {**NONE, "front_left": 1.71, "front_right": 1.71}
+    truth, readings = DISC_AHEAD, DISC_ECHOES
     for k in range(8):
         if k % 2 == 0 or k < 2:  # two frames in a row confirm the track
-            out = pp.update(k * DT, [0.0, 0.0, 0.0], readings, cam, camera_visible=fan(view, 0.0), camera_viewpoint=view)
+            out = with_camera(pp, k * DT, readings)
         else:
             out = pp.update(k * DT, [0.0, 0.0, 0.0], readings)
             assert pp.last.dropped_arcs.tolist() == [True, True, False, False]
