@@ -99,6 +99,10 @@ class ZenohConfig(BaseModel):
     command_timeout: float = Field(
         1.0, gt=0, le=10, description="how long a command waits for the daemon's decision [s]"
     )
+    lease: float = Field(
+        10.0, ge=1, le=600, description="zenoh's link lease [s]: a peer silent this long loses its links (and what is"
+        " published to it until they reconnect); set it above the longest stall the robot computer can survive",
+    )
     auth: ZenohAuth | None = Field(None, description="user/password authentication; null: none")
     acl: ZenohAcl | None = Field(None, description="access control (needs auth.dictionary_file); null: none")
     router_acl: bool = Field(
@@ -307,6 +311,7 @@ def session_config(cfg: ZenohConfig) -> zenoh.Config:
     conf = _base(cfg.mode, cfg.multicast_scouting)
     if cfg.mode == "peer":
         _insert(conf, "listen/endpoints", list(cfg.listen), "zenoh.listen")
+    _insert(conf, "transport/link/tx/lease", round(cfg.lease * 1000.0), "zenoh.lease")
     connect = list(cfg.connect) + list(cfg.routers)
     if connect:
         _insert(conf, "connect/endpoints", connect, "zenoh.connect")

@@ -33,6 +33,12 @@ def test_defaults_are_a_local_peer_without_commands() -> None:
     assert json.loads(conf.get_json("listen/endpoints")) == ["tcp/127.0.0.1:7447"]
     assert json.loads(conf.get_json("scouting/multicast/enabled")) is False
     assert json.loads(conf.get_json("access_control/enabled")) is False
+    assert json.loads(conf.get_json("transport/link/tx/lease")) == 10000  # zenoh's own default
+
+
+def test_the_lease_reaches_zenoh_in_milliseconds() -> None:
+    conf = session_config(ZenohConfig(lease=23.5))
+    assert json.loads(conf.get_json("transport/link/tx/lease")) == 23500
 
 
 @pytest.mark.parametrize(

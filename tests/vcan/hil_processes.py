@@ -127,6 +127,12 @@ class SpeedLimits:
         )
 
 
+def command_stall(axis_watchdog: float, heartbeat_period: float) -> float:
+    """How long the command-stall scenario freezes robotd [s]: past the axis watchdog and the
+    twin's next two heartbeats, plus a second."""
+    return axis_watchdog + 2.0 * heartbeat_period + 1.0
+
+
 @dataclass(frozen=True)
 class BenchRates:
     """The bench's clocks [s, Hz]: robotd's control rate and the twin's ODrive settings (heartbeat
@@ -161,6 +167,12 @@ class BenchRates:
         command stall's arming at a 2.9 s period, r10 in docs/hil.md)."""
         return max(5.0, 2.0 * self.heartbeat_period + 2.0 * self.control_period)
 
+    @property
+    def zenoh_lease(self) -> float:
+        """zenoh.lease [s]: twice the command stall's freeze, at least zenoh's 10 s; a freeze beyond the lease closed the test's link to robotd
+        and lost the fault event robotd published at the thaw (r16 in docs/hil.md, period 1.45 s)."""
+        return max(10.0, 2.0 * command_stall(self.axis_watchdog, self.heartbeat_period))
+
     def firmware_sim_args(self) -> list[str]:
         return ["--heartbeat-period", f"{self.heartbeat_period:g}", "--encoder-period", f"{self.encoder_period:g}",
                 "--axis-watchdog", f"{self.axis_watchdog:g}", "--tick-period", f"{self.tick_period:g}",
@@ -170,6 +182,7 @@ class BenchRates:
         out = dataclasses.asdict(self)
         out["control_period"] = round(self.control_period, 6)
         out["heartbeat_timeout"] = round(self.heartbeat_timeout, 6)
+        out["zenoh_lease"] = round(self.zenoh_lease, 6)
         return out
 
 
@@ -212,6 +225,7 @@ def render_robotd_config(
         "@STATE_TIMEOUT@": f"{rates.state_timeout:g}",
         "@MAX_LATENESS@": f"{rates.max_lateness:g}",
         "@SENSOR_MAX_AGE@": f"{rates.sensor_max_age:g}",
+        "@ZENOH_LEASE@": f"{rates.zenoh_lease:g}",
     }.items():
         text = text.replace(token, _toml_string_safe(value, token))
     leftover = [tok for line in text.splitlines() for tok in re.findall(r"@[A-Z_]+@", line.split("#", 1)[0])]

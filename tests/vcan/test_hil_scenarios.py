@@ -45,6 +45,7 @@ from .hil_processes import (
     FirmwareSim,
     Robotd,
     child_pids,
+    command_stall,
     cpu_seconds,
     free_port,
     planning_choice,
@@ -98,7 +99,7 @@ class Timing:
     @property
     def stall(self) -> float:
         """How long robotd stays frozen [s]: past the watchdog and its next heartbeats."""
-        return self.watchdog_timeout + 2.0 * self.heartbeat_period + 1.0
+        return command_stall(self.watchdog_timeout, self.heartbeat_period)
 
     @property
     def hold(self) -> float:
