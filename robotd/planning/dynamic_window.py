@@ -96,7 +96,10 @@ class RolloutEvaluation:
 
     poses (C, T, 3); times (T,) [s]; h (C, T) minimum pseudo distance of the body at each step;
     t_collision (C,) first time the rollout collides [s] (inf if never within the horizon);
-    admissible (C,) the Va test (eq 10); clearance (C,) min H before the collision (or over the horizon).
+    admissible (C,) the Va test (eq 10); clearance (C,) min H before the collision (or over the horizon);
+    t_escape (C,) the later of t_collision and the first collision of the candidate's braking
+    manoeuvre, the stopped robot's until stop_horizon included [s] (inf: one of them never collides;
+    without the braking check, t_collision): what an evasion among inadmissible candidates maximises.
     """
 
     controls: FloatArray
@@ -107,6 +110,7 @@ class RolloutEvaluation:
     t_collision: FloatArray
     admissible: np.ndarray
     clearance: FloatArray
+    t_escape: FloatArray
 
 
 def evaluate_rollouts(
@@ -145,15 +149,19 @@ def evaluate_rollouts(
     # Va (eq 10), generalised to moving obstacles: a candidate whose held rollout collides is still
     # admissible if holding it for one window and then braking at the limits stays clear.
     admissible = first == steps
+    t_escape = t_col.copy()
     hits = np.flatnonzero(~admissible)
     if len(hits) and brake_check:
         brake_poses = rollout(pose, braking_profile(u3[hits, 0, :], robot, dwa, steps), dwa.rollout_dt, steps, hold=1)
-        safe = _first_hit(_body_h(brake_poses, offsets, obstacles, times), floor) == steps
-        admissible[hits] = safe & _stays_clear(brake_poses[:, -1], offsets, obstacles, dwa, floor)
+        first_brake = _first_hit(_body_h(brake_poses, offsets, obstacles, times), floor)
+        t_brake = np.where(first_brake < steps, times[np.minimum(first_brake, steps - 1)],
+                           _stopped_hit_time(brake_poses[:, -1], offsets, obstacles, dwa, floor))
+        admissible[hits] = ~np.isfinite(t_brake)
+        t_escape[hits] = np.maximum(t_col[hits], t_brake)
     # clearance: min H over the steps before the first collision
     masked = np.where(np.arange(steps)[None, :] < first[:, None], h, np.inf)
     clearance = np.where(first > 0, masked.min(axis=1), h[:, 0])
-    return RolloutEvaluation(u, poses, times, h, h0, t_col, admissible, clearance)
+    return RolloutEvaluation(u, poses, times, h, h0, t_col, admissible, clearance, t_escape)
 
 
 def body_h0(pose: ArrayLike, obstacles: ObstacleSet, robot: RobotParams) -> float:
@@ -173,16 +181,19 @@ def braking_profile(u0: FloatArray, robot: RobotParams, dwa: DWAParams, steps: i
     return np.stack([v, w], axis=-1)
 
 
-def _stays_clear(stopped: FloatArray, offsets: FloatArray, obstacles: ObstacleSet, dwa: DWAParams, floor: float) -> np.ndarray:
-    """(C,) whether robots stopped at these poses stay clear of the moving obstacles from the end
-    of the horizon until stop_horizon (a crossing obstacle may arrive after the rollouts end)."""
+def _stopped_hit_time(stopped: FloatArray, offsets: FloatArray, obstacles: ObstacleSet, dwa: DWAParams,
+                      floor: float) -> FloatArray:
+    """(C,) when a moving obstacle first reaches robots stopped at these poses, from the end of the
+    horizon until stop_horizon (a crossing obstacle may arrive after the rollouts end) [s]; inf
+    where none does."""
     moving = np.flatnonzero(np.any(obstacles.velocity != 0.0, axis=1))
     if len(moving) == 0 or dwa.stop_horizon <= dwa.horizon:
-        return np.ones(len(stopped), dtype=bool)
+        return np.full(len(stopped), np.inf)
     times = np.arange(dwa.horizon, dwa.stop_horizon + 1e-9, 0.5)
     pts = body_points(stopped, offsets)  # (C, B, 2)
     h = pseudo_distance(pts[:, None], obstacles.subset(moving), times[None, :, None]).min(axis=(-1, -2))
-    return np.all(h >= floor, axis=1)
+    first = _first_hit(h, floor)
+    return np.where(first < len(times), times[np.minimum(first, len(times) - 1)], np.inf)
 
 
 def _body_h(poses: FloatArray, offsets: FloatArray, obstacles: ObstacleSet, times: FloatArray) -> FloatArray:

@@ -64,6 +64,15 @@ class LocalPlan:
     critics: dict[str, float] = field(default_factory=dict)  # the chosen command's weighted critic scores
 
 
+def evasion(ev: RolloutEvaluation) -> int:
+    """The candidate to take when none is admissible: the one that puts the collision off longest,
+    by holding it or by braking after it, whichever collides later (`t_escape`); among equals the
+    slowest, then the one turning least (a turn swings the footprint's corners into the obstacle)."""
+    u = ev.controls if ev.controls.ndim == 2 else ev.controls[:, 0, :]
+    latest = np.flatnonzero(ev.t_escape >= ev.t_escape.max() - 1e-9)
+    return int(latest[np.lexsort((np.abs(u[latest, 1]), u[latest, 0]))[0]])
+
+
 class LocalPlanner:
     """planner: "classic-dwa" (textbook objective, no refinement) or "dwa-mpa"/"dwa-impa"
     (pseudo-distance objective along the global path, MPA refinement with the original/improved MPA)."""
@@ -137,8 +146,8 @@ class LocalPlanner:
         if receding:
             self._update_population(grid, scores, old, moved)
         if not ev.admissible.any():
-            # nothing can stop in time (a moving obstacle closing in): put the collision off longest
-            best = int(np.argmax(np.where(np.isfinite(ev.t_collision), ev.t_collision, np.inf)))
+            # nothing can stop in time (a moving obstacle closing in)
+            best = evasion(ev)
             v, w = float(candidates[best, 0]), float(candidates[best, 1])
             return LocalPlan(v, w, -math.inf, ev.poses[best], len(grid), 0, False, evasive=True)
         best = int(np.argmax(scores))

@@ -5,6 +5,7 @@ from hypothesis import strategies as st
 
 from robotd.description import RobotParams
 from robotd.planning.dynamic_window import dynamic_window, evaluate_rollouts, sample_window, within_wheel_limits
+from robotd.planning.local_planner import evasion
 from robotd.planning.obstacles import ObstacleSet
 from robotd.planning.params import DWAParams
 
@@ -100,3 +101,33 @@ def test_braking_must_stay_clear_after_the_horizon_too():
     fast = np.array([[0.3, 0.0]])
     assert not evaluate_rollouts([0.0, 0.0, 0.0], fast, both, ROBOT, long).admissible[0]
     assert evaluate_rollouts([0.0, 0.0, 0.0], fast, both, ROBOT, DWAParams(horizon=3.0, stop_horizon=3.0)).admissible[0]
+
+
+def test_an_inadmissible_candidate_escapes_until_its_braking_or_the_stopped_robot_is_hit():
+    # the candidate of the test above, with the wall: held it hits the wall within the horizon;
+    # braked it stops short of the wall, and the crosser reaches the stopped robot after the horizon
+    obs = ObstacleSet.circles([[0.0, 6.0]], 0.3, velocity=[[0.0, -0.5]]).inflated(ROBOT.inflation)
+    wall = ObstacleSet.circles([[1.5, 0.0]], 0.3).inflated(ROBOT.inflation)
+    ev = evaluate_rollouts([0.0, 0.0, 0.0], np.array([[0.3, 0.0]]), ObstacleSet.concat([obs, wall]), ROBOT,
+                           DWAParams(horizon=3.0, stop_horizon=14.0))
+    assert not ev.admissible[0]
+    assert ev.t_collision[0] < 3.0
+    # the crosser's edge (inflated) reaches the stopped robot's circles at about (6 - R) / 0.5 s
+    assert 3.0 <= ev.t_escape[0] <= (6.0 - 0.3 - ROBOT.inflation) / 0.5 + 0.5
+
+
+def test_with_nothing_admissible_the_robot_brakes_straight_rather_than_turn_into_a_crosser():
+    # a crosser (r 0.53 m) coming up at 0.35 m/s just ahead and to the right of a robot at 0.34 m/s
+    # (crossing_side, seed 4, at 8.4 s): every candidate collides; the held rollout of a left turn
+    # puts the collision off longest, but braking after any candidate puts it off longer, and
+    # braking straight swings no corner into the crosser
+    obs = ObstacleSet.circles([[1.1, -1.06]], 0.533, velocity=[[0.0, 0.35]]).inflated(ROBOT.inflation)
+    window = dynamic_window(0.34, 0.0, ROBOT, DWA.window_time)
+    grid = sample_window(window, ROBOT, DWA, 0.34, 0.0)
+    ev = evaluate_rollouts([0.0, 0.0, 0.0], grid, obs, ROBOT, DWA)
+    assert not ev.admissible.any()
+    by_held = int(np.argmax(ev.t_collision))
+    assert grid[by_held, 1] > 0.1  # the old rule's choice: a left turn
+    chosen = grid[evasion(ev)]
+    assert chosen == pytest.approx([window.v_lo, 0.0])
+    assert ev.t_escape[evasion(ev)] > ev.t_collision[by_held]
