@@ -19,7 +19,7 @@ from . import path as pathlib
 from .global_planner import GlobalPlan, GlobalPlanner, PlanFailure
 from .kinematics import twist_to_wheels, wheels_to_twist, wrap_angle
 from .local_planner import LocalPlanner, PathTarget
-from .obstacles import FloatArray, ObstacleSet, near
+from .obstacles import FloatArray, ObstacleSet, min_pseudo_distance, near
 from .params import ControllerParams
 from .path_blocked import BlockedCheck, static_rows
 from .plan_runner import InlineRunner, PlanRequest, PlanRunner
@@ -131,10 +131,18 @@ class Controller:
             # rollout follows a bending path as closely as standing on it does (a local minimum at
             # the tip of a wall): face the carrot one look-ahead along the path instead
             return self._finish(self._filtered(pose, diag.extra.pop("_turn"), obs.obstacles, diag), t0, "navigating", diag)
-        omega = local.omega
+        v, omega = local.v, local.omega
         if self.spec.track and not local.evasive:
             omega = self._track(pose, local.v, local.omega, w_c)
-        u_ref = twist_to_wheels(local.v, omega, p.robot.half_track)
+        if self.spec.global_path and not local.evasive and self._plan_invalid and self._blocked_near(obs.obstacles):
+            # the path runs into an obstacle within reach and its re-plan has not come back (an
+            # asynchronous planner): brake at the limit until it does, rather than follow the path
+            # on towards the obstacle
+            v_cap = max(p.robot.v_min, v_c - p.robot.decel_max * p.control_period)
+            if v > v_cap:
+                v = v_cap
+                diag.reason = "path blocked ahead: slowing until the re-plan"
+        u_ref = twist_to_wheels(v, omega, p.robot.half_track)
         if local.evasive:
             diag.reason = "no admissible command in the dynamic window: evading"
         return self._finish(self._filtered(pose, u_ref, obs.obstacles, diag), t0, "navigating", diag)
@@ -307,6 +315,22 @@ class Controller:
         if t - self._last_request_t >= gp.replan_period:
             return "periodic improvement"
         return ""
+
+    def _blocked_near(self, obstacles: ObstacleSet) -> bool:
+        """Whether a static obstacle reaches the path within the stretch the rollouts can cover
+        (from 0.3 m beyond the robot's progress point, as the blocked check, to v_max x horizon + the
+        circumscribed radius)."""
+        p = self.params
+        reach = p.robot.v_max * p.dwa.horizon + p.robot.circumscribed_radius
+        lo, hi = np.searchsorted(self._s_path, [self.s_robot + 0.3, self.s_robot + reach])
+        ahead = self._path[int(lo) : int(hi) + 1]
+        static = _static(obstacles, p.moving_speed)
+        if len(ahead) == 0 or len(static) == 0:
+            return False
+        mid = ahead.mean(axis=0)
+        span = float(np.max(np.hypot(ahead[:, 0] - mid[0], ahead[:, 1] - mid[1])))
+        close = near(static, mid, span + p.robot.inflation * 1.01).inflated(p.robot.inflation)
+        return len(close) > 0 and float(min_pseudo_distance(ahead, close).min()) < 0.0
 
     def _remaining_path_free(self, static: ObstacleSet) -> bool:
         if len(static) == 0:

@@ -222,3 +222,42 @@ def test_a_turn_in_place_the_safety_filter_would_stop_goes_the_long_way_round():
     free = Diagnostics()
     assert ctl._start_turn(pose, 0.0, ObstacleSet.empty(), free, 0.8)
     assert wheels_to_twist(free.extra["_turn"], robot.half_track)[1] > 0.0  # nothing in the way: the short way
+
+
+class _HeldRunner:
+    """Takes every request and never returns a plan (a worker still busy with the re-plan)."""
+
+    busy = False
+
+    def submit(self, planner, request) -> bool:
+        return True
+
+    def poll(self):
+        return None
+
+    def close(self) -> None:
+        pass
+
+
+@pytest.mark.parametrize(("ahead", "slows"), [(1.2, True), (6.0, False)])
+def test_a_path_blocked_within_reach_slows_the_robot_while_the_re_plan_is_out(ahead: float, slows: bool) -> None:
+    # driving along an open field's straight path at 0.5 m/s with plans inline; then the planner
+    # answers no more and a disc lands on the path `ahead` [m] of the robot: within the stretch the
+    # rollouts cover the robot brakes at once, farther on it drives on until the re-plan comes
+    ctl = Controller(ControllerParams(workspace=(0, 0, 20, 6)))
+    goal = Goal(19.0, 3.0)
+    pose, u, t = np.array([1.0, 3.0, 0.0]), np.zeros(2), 0.0
+    none = ObstacleSet.circles(np.zeros((0, 2)), np.zeros(0))
+    while t < 6.0:  # reach full speed on the planned path
+        cmd = ctl.step(Observation(t, pose.copy(), u.copy(), none, goal))
+        u = cmd.wheel_speeds
+        pose = integrate_arc(pose, *wheels_to_twist(u, ctl.params.robot.half_track), 0.1)
+        t += 0.1
+    v_c = float(wheels_to_twist(u, ctl.params.robot.half_track)[0])
+    assert v_c > 0.45
+    ctl.runner = _HeldRunner()
+    disc = ObstacleSet.circles([[pose[0] + ctl.params.robot.length / 2 + ahead + 0.3, pose[1]]], 0.3)
+    cmd = ctl.step(Observation(t, pose.copy(), u.copy(), disc, goal))
+    v = float(wheels_to_twist(cmd.wheel_speeds, ctl.params.robot.half_track)[0])
+    assert (cmd.diagnostics.reason == "path blocked ahead: slowing until the re-plan") == slows
+    assert (v < v_c - 0.05) == slows
