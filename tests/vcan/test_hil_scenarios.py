@@ -303,7 +303,9 @@ def bench(vcan_channel: str, tmp_path_factory: pytest.TempPathFactory, hil_out: 
         # whose controllers boot late (and it saves a process start's worth of time in the VM).
         # Its persisted safety state (the e-stop latch, the run marker) goes to a directory of
         # this bench's own ($STATE_DIRECTORY), so no earlier run's latch or crash marker applies.
-        robotd = Robotd(config=config, args=["--json", str(summary_path)], state_dir=tmp / "robotd-state")
+        # its telemetry recorded for a post-mortem (r17 in docs/hil.md: a collision no log explained)
+        robotd = Robotd(config=config, args=["--json", str(summary_path), "--record", str(hil_out / f"{prefix}-robotd.mcap")],
+                        state_dir=tmp / "robotd-state")
         bench = Bench(vcan_channel, tmp, hil_out, prefix, config, Timing.of(config, rates), rates, watch, tap, robotd,
                       sims=[sim])
         bench.figures["tap_receive_buffer_bytes"] = tap.receive_buffer
