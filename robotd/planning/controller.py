@@ -135,9 +135,9 @@ class Controller:
         if self.spec.track and not local.evasive:
             omega = self._track(pose, local.v, local.omega, w_c)
         if self.spec.global_path and not local.evasive and self._plan_invalid and self._blocked_near(obs.obstacles):
-            # the path runs into an obstacle within reach and its re-plan has not come back (an
-            # asynchronous planner): brake at the limit until it does, rather than follow the path
-            # on towards the obstacle
+            # the path runs into an obstacle within reach and no re-plan has replaced it yet (an
+            # asynchronous planner's is still out, or one failed): brake at the limit until one
+            # does, rather than follow the path on towards the obstacle
             v_cap = max(p.robot.v_min, v_c - p.robot.decel_max * p.control_period)
             if v > v_cap:
                 v = v_cap
