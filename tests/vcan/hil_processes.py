@@ -169,8 +169,9 @@ class BenchRates:
 
     @property
     def zenoh_lease(self) -> float:
-        """zenoh.lease [s]: twice the command stall's freeze, at least zenoh's 10 s; a freeze beyond the lease closed the test's link to robotd
-        and lost the fault event robotd published at the thaw (r16 in docs/hil.md, period 1.45 s)."""
+        """zenoh.lease [s]: twice the command stall's freeze, at least zenoh's 10 s (a freeze beyond
+        the lease closed the test's link to robotd and lost the fault event robotd published at the
+        thaw: r16 in docs/hil.md, period 1.45 s)."""
         return max(10.0, 2.0 * command_stall(self.axis_watchdog, self.heartbeat_period))
 
     def firmware_sim_args(self) -> list[str]:
