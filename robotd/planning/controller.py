@@ -19,9 +19,9 @@ from . import path as pathlib
 from .global_planner import GlobalPlan, GlobalPlanner, PlanFailure
 from .kinematics import twist_to_wheels, wheels_to_twist, wrap_angle
 from .local_planner import LocalPlanner, PathTarget
-from .obstacles import FloatArray, ObstacleSet, min_pseudo_distance, near
+from .obstacles import FloatArray, ObstacleSet, near
 from .params import ControllerParams
-from .path_blocked import BlockedCheck, static_rows
+from .path_blocked import BlockedCheck, crosses, static_rows
 from .plan_runner import InlineRunner, PlanRequest, PlanRunner
 from .safety_filter import SafetyFilter, brake
 from .types import Command, Diagnostics, Goal, Observation
@@ -323,14 +323,7 @@ class Controller:
         p = self.params
         reach = p.robot.v_max * p.dwa.horizon + p.robot.circumscribed_radius
         lo, hi = np.searchsorted(self._s_path, [self.s_robot + 0.3, self.s_robot + reach])
-        ahead = self._path[int(lo) : int(hi) + 1]
-        static = _static(obstacles, p.moving_speed)
-        if len(ahead) == 0 or len(static) == 0:
-            return False
-        mid = ahead.mean(axis=0)
-        span = float(np.max(np.hypot(ahead[:, 0] - mid[0], ahead[:, 1] - mid[1])))
-        close = near(static, mid, span + p.robot.inflation * 1.01).inflated(p.robot.inflation)
-        return len(close) > 0 and float(min_pseudo_distance(ahead, close).min()) < 0.0
+        return crosses(self._path[int(lo) : int(hi) + 1], _static(obstacles, p.moving_speed), p.robot.inflation)[0]
 
     def _remaining_path_free(self, static: ObstacleSet) -> bool:
         if len(static) == 0:

@@ -18,6 +18,22 @@ def static_rows(obs: ObstacleSet) -> FloatArray:
     return np.concatenate([obs.center, obs.semi_axes, obs.exponents, obs.yaw[:, None]], axis=1)
 
 
+def crosses(points: FloatArray, obstacles: ObstacleSet, inflation: float) -> tuple[bool, int]:
+    """Whether any of `obstacles` (true size), inflated by `inflation` [m], reaches one of the
+    `points` (A, 2); and how many obstacles were tested exactly (those whose bounding circle
+    reaches the points' box)."""
+    if len(points) == 0 or len(obstacles) == 0:
+        return False, 0
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    reach = obstacles.bounding_radius + inflation * 1.01 + 1e-6
+    gap = np.maximum(np.maximum(lo - obstacles.center, obstacles.center - hi), 0.0)
+    close = np.flatnonzero(np.hypot(gap[:, 0], gap[:, 1]) <= reach)
+    if len(close) == 0:
+        return False, 0
+    exact = obstacles.subset(close).inflated(inflation)
+    return float(min_pseudo_distance(points, exact).min()) < 0.0, len(close)
+
+
 class BlockedCheck:
     """inflation [m]: what obstacles grow by for the body circles (robot.inflation)."""
 
@@ -47,16 +63,9 @@ class BlockedCheck:
                 self._clear_keys = {r.tobytes() for r in known}
             fresh = np.array([i for i, r in enumerate(rows) if r.tobytes() not in self._clear_keys], dtype=np.intp)
         if len(fresh):
-            cand = static.subset(fresh)
-            lo, hi = ahead.min(axis=0), ahead.max(axis=0)
-            reach = cand.bounding_radius + self.inflation * 1.01 + 1e-6
-            gap = np.maximum(np.maximum(lo - cand.center, cand.center - hi), 0.0)
-            close = np.flatnonzero(np.hypot(gap[:, 0], gap[:, 1]) <= reach)
-            self.checked = len(close)
-            if len(close):
-                exact = cand.subset(close).inflated(self.inflation)
-                if float(min_pseudo_distance(ahead, exact).min()) < 0.0:
-                    return False
+            blocked, self.checked = crosses(ahead, static.subset(fresh), self.inflation)
+            if blocked:
+                return False
         self._clear_rows = rows
         self._clear_keys = set()
         return True
