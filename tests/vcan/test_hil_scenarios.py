@@ -401,12 +401,13 @@ def clear_then_closed_loop(frames: list[cs.Frame], node: int, after: float) -> t
     return clears[-1], arm[0]
 
 
-def wheels_still_at(frames: list[cs.Frame], nodes: tuple[int, int], after: float) -> float:
-    """The time [s] from which both nodes' encoder estimates report standing wheels for good."""
+def wheels_still_at(frames: list[cs.Frame], nodes: tuple[int, int], after: float, before: float = math.inf) -> float:
+    """The time [s] from which both nodes' encoder estimates report standing wheels for good
+    (the frames from `after` to `before`)."""
     times = []
     for node in nodes:
-        estimates = cs.select(frames, node=node, cmd=cs.ENCODER_ESTIMATES, after=after)
-        assert estimates, f"node {node}: no encoder estimates after {after}"
+        estimates = cs.select(frames, node=node, cmd=cs.ENCODER_ESTIMATES, after=after, before=before)
+        assert estimates, f"node {node}: no encoder estimates between {after} and {before}"
         moving = [f for f in estimates if abs(f.encoder()[1]) >= STILL_TURNS_PER_S]
         times.append(moving[-1].t if moving else estimates[0].t)
     return max(times)
@@ -646,7 +647,10 @@ def test_command_stall_the_watchdog_disarms_and_robotd_rearms_explicitly(bench: 
     bench.figures["stall.induced_cycles"] = loop_after["cycles"] - loop_before["cycles"]
     assert sum("WATCHDOG_TIMER_EXPIRED" in line for line in bench.sim.axis_log()) >= 2, bench.sim.axis_log()
     frames = bench.tap.frames(after=t_freeze)
-    assert wheels_still_at(frames, nodes, t_freeze) < t_thaw, "the wheels still turned while robotd was frozen"
+    # the freeze's frames only: once thawed, robotd re-arms and drives on (within the sleep above
+    # when it is quick, or before a late test process reads the frames)
+    still = wheels_still_at(frames, nodes, t_freeze, before=t_thaw)
+    assert still < t_thaw - 1.0, "the wheels still turned while robotd was frozen"
     # robotd notices and reports it
     fault = bench.watch.wait_for_event("fault", 60.0, mark)
     assert fault["stamp_ns"] / 1e9 >= t_thaw - 0.05, f"a fault before the stall: {fault}"
