@@ -19,7 +19,11 @@ of its estimate; otherwise the obstacle is reported static (velocity exactly 0).
 cycles in a row with a velocity-observing detection keeps its filtered velocity while that stays at least `static_speed`: evidence
 that it stopped is a slow estimate, not an uncertain one (a crosser seen only in pieces, or by
 position-only detections, gets no velocity information, and the growing uncertainty alone
-would report it standing while it drives on).
+would report it standing while it drives on). And a velocity that was significant at the last
+detection observing it is reported for up to `velocity_hold` seconds while the track is seen only
+in pieces or not at all (it is predicted at that velocity meanwhile, so the planner is told the
+motion the tracker itself assumes); a whole position-only detection judges it again by the
+grown uncertainty, as above.
 
 Partial detections (`partial`: a camera cluster cut by the edge of the image) are pieces of an
 obstacle whose centre and radius are not the obstacle's: they keep the track alive and move it
@@ -91,6 +95,11 @@ class TrackerParams(BaseModel):
     hint_max_age: float = Field(
         1.0, gt=0, le=10, description="a velocity hint (e.g. an ultrasonic range rate) is reported this long [s]"
     )
+    velocity_hold: float = Field(
+        10.0, ge=0, le=60, description="a velocity that was significant at the last detection observing it is "
+        "reported this long while the track is seen only in pieces (partial) or not at all: no evidence that it stopped, "
+        "and the track is predicted at that velocity meanwhile [s]",
+    )
 
 
 @dataclass(frozen=True)
@@ -153,6 +162,8 @@ class ObstacleTracker:
         self._moving = np.zeros(n, dtype=bool)
         self._significant_run = np.zeros(n, dtype=np.int64)
         self._observed = np.zeros(n, dtype=bool)
+        self._verdict = np.zeros(n, dtype=bool)  # significant at the last detection that observed the velocity
+        self._verdict_t = np.full(n, -np.inf)
 
     def reset(self) -> None:
         """Forget every track (e.g. after the robot was relocalised)."""
@@ -218,19 +229,22 @@ class ObstacleTracker:
         matched = det_for_track >= 0
         self._observed = np.zeros(len(self), dtype=bool)  # a detection observed the track's velocity
         if matched.any():
-            self._observed[matched] = obs_vel[det_for_track[matched]] & ~part[det_for_track[matched]]
             part = part.copy()
             rows, dets = np.flatnonzero(matched), det_for_track[matched]
             view = obs_vel[dets]  # whole clusters only: arcs and a split cluster's pieces keep their update
             part[dets[view]] |= self._inside(rows[view], c[dets[view]], r[dets[view]])
-            self._correct(np.flatnonzero(matched), c[det_for_track[matched]], r[det_for_track[matched]],
-                          obs_vel[det_for_track[matched]], t, part[det_for_track[matched]])
-            rows = np.flatnonzero(matched)
-            h = hint[det_for_track[matched]]
+            self._observed[rows] = obs_vel[dets] & ~part[dets]
+            self._correct(rows, c[dets], r[dets], obs_vel[dets], t, part[dets])
+            significant = self._significant()
+            self._verdict[self._observed] = significant[self._observed]
+            self._verdict_t[self._observed] = t
+            placed = rows[~obs_vel[dets] & ~part[dets]]  # a whole detection placed it without its velocity
+            self._verdict[placed] &= significant[placed]
+            h = hint[dets]
             has = np.isfinite(h).all(axis=1)
             self._hint[rows[has]] = h[has]
             self._hint_t[rows[has]] = t
-            self._located_t[rows[loc[det_for_track[matched]]]] = t
+            self._located_t[rows[loc[dets]]] = t
         unmatched = np.flatnonzero(~matched)
         if unmatched.size and visible is not None:
             seen = np.asarray(visible(self._pos[unmatched]), dtype=bool).reshape(-1)
@@ -441,6 +455,8 @@ class ObstacleTracker:
         self._moving = np.concatenate([self._moving, np.zeros(n, dtype=bool)])
         self._significant_run = np.concatenate([self._significant_run, np.zeros(n, dtype=np.int64)])
         self._observed = np.concatenate([self._observed, np.zeros(n, dtype=bool)])
+        self._verdict = np.concatenate([self._verdict, np.zeros(n, dtype=bool)])
+        self._verdict_t = np.concatenate([self._verdict_t, np.full(n, -np.inf)])
         self.stats["spawned"] += n
         if len(self) > pr.max_tracks:
             self.stats["track_overflow"] += len(self) - pr.max_tracks
@@ -449,7 +465,7 @@ class ObstacleTracker:
 
     def _keep(self, idx: np.ndarray) -> None:
         for name in ("_id", "_pos", "_vel", "_cov", "_radius", "_hits", "_misses", "_last_seen", "_confirmed",
-                     "_hint", "_hint_t", "_located_t", "_moving", "_significant_run", "_observed"):
+                     "_hint", "_hint_t", "_located_t", "_moving", "_significant_run", "_observed", "_verdict", "_verdict_t"):
             setattr(self, name, getattr(self, name)[idx])
 
     # ---------------------------------------------------------------- output
@@ -457,10 +473,11 @@ class ObstacleTracker:
         """(T,) velocities as reported [m/s]: 0 unless significant, clamped to max_speed."""
         pr = self.params
         speed = np.hypot(self._vel[:, 0], self._vel[:, 1])
-        significant = self._significant() | (self._moving & (speed >= pr.static_speed))
+        now = -np.inf if self._t is None else self._t
+        held = self._verdict & (now - self._verdict_t <= pr.velocity_hold)
+        significant = self._significant() | ((self._moving | held) & (speed >= pr.static_speed))
         scale = np.where(significant, np.minimum(1.0, pr.max_speed / np.where(speed > 0, speed, 1.0)), 0.0)
         out = self._vel * scale[:, None]
-        now = -np.inf if self._t is None else self._t
         use_hint = ~significant & np.isfinite(self._hint).all(axis=1) & (now - self._hint_t <= pr.hint_max_age)
         if use_hint.any():
             h = self._hint[use_hint]

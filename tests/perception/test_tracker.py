@@ -254,6 +254,37 @@ def test_a_track_seen_moving_stays_moving_until_its_speed_drops() -> None:
     assert np.all(out.velocity[0] == 0.0)
 
 
+def test_a_velocity_is_held_while_the_track_is_seen_only_in_pieces() -> None:
+    # a 0.8 m crosser at 0.25 m/s seen whole for 2 s (keep_moving off), then only in pieces cut
+    # by the image's edge, then not at all: its
+    # velocity stays reported for velocity_hold, then it is reported static; with no hold the
+    # grown uncertainty reports it static at once (the moving_crossing collisions, sensors mode)
+    v = np.array([0.0, -0.25])
+
+    def run(hold: float, pieces: int) -> list[np.ndarray]:
+        tr = ObstacleTracker(TrackerParams(keep_moving=False, velocity_hold=hold))
+        for k in range(60):  # standing, then starting to move in view
+            tr.update(k * DT, [[12.0, 18.0]], [0.8], everywhere)
+        start = 60
+        for k in range(start, start + 20):
+            tr.update(k * DT, [np.array([12.0, 18.0]) + v * (k - start) * DT], [0.8], everywhere)
+        assert tr.obstacles().velocity[0] == pytest.approx(v, abs=0.05)
+        reported = []
+        for k in range(start + 20, start + 20 + pieces):
+            true = np.array([12.0, 18.0]) + v * (k - start) * DT
+            out = tr.update(k * DT, [true + [-0.4, -0.5]], [0.2], everywhere, partial=[True])
+            reported.append(np.asarray(out.velocity[0]))
+        for k in range(start + 20 + pieces, start + 80):  # out of every view
+            out = tr.update(k * DT, np.zeros((0, 2)), np.zeros(0), nowhere)
+            reported.append(np.asarray(out.velocity[0]))
+        return reported
+
+    held = run(hold=3.0, pieces=20)
+    assert all(r == pytest.approx(v, abs=0.05) for r in held[:29])  # 2.9 s: pieces, then coasting
+    assert all(np.all(r == 0.0) for r in held[31:])  # past the hold
+    assert all(np.all(r == 0.0) for r in run(hold=0.0, pieces=20)[2:])
+
+
 def test_a_passing_false_velocity_is_not_kept() -> None:
     # a static obstacle whose detections jump for a few cycles (another fit of it) reads as moving
     # for fewer than keep_moving_after cycles: through detections without velocity information it
