@@ -65,8 +65,14 @@ class TrackerParams(BaseModel):
     )
     confirm_hits: int = Field(2, ge=1, le=1000, description="detections before a track is reported")
     miss_limit: int = Field(3, ge=1, le=1000, description="consecutive misses inside the view before a track is forgotten")
-    max_age: float = Field(10.0, gt=0, le=3600, description="a track not seen for this long is forgotten anyway [s]")
-    tentative_max_age: float = Field(1.0, gt=0, description="an unconfirmed track not seen for this long is dropped [s]")
+    max_age: float = Field(
+        10.0, gt=0, le=3600, description="a track not seen for this long is forgotten anyway [s] (robotd: times "
+        "period / 0.1 s below 10 Hz unless set)",
+    )
+    tentative_max_age: float = Field(
+        1.0, gt=0, le=3600, description="an unconfirmed track not seen for this long is dropped [s] (robotd: times "
+        "period / 0.1 s below 10 Hz unless set)",
+    )
     measurement_sigma: float = Field(0.05, gt=0, description="std of a detected centre [m]")
     acceleration_sigma: float = Field(0.5, gt=0, description="std of an obstacle's acceleration per cycle [m/s^2]")
     initial_speed_sigma: float = Field(1.0, gt=0, description="std of a new track's velocity [m/s]")

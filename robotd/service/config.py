@@ -227,6 +227,23 @@ class PerceptionSection(PerceptionParams):
 
 
 _DERIVED_PLANNING = ("workspace", "control_period")
+SHIPPED_PERIOD = 0.1  # [s]: control.rate_hz's default, for which the tracker's clocks are set
+TRACKER_CLOCKS = ("max_age", "tentative_max_age")  # counted in cycles of the shipped rate
+
+
+def _tracker_clocks_for(perception: PerceptionSection, period: float) -> PerceptionSection:
+    """The tracker's memory in control cycles: at a slower rate than the shipped 10 Hz, each of
+    `TRACKER_CLOCKS` not set explicitly grows by period / SHIPPED_PERIOD. At 1.25 s a tentative
+    track would otherwise be dropped before the next cycle could confirm it (1 s), and an
+    obstacle out of the sonars' cones forgotten after 8 cycles (10 s) while a slow robot is still
+    going round it (the HIL collisions r17 and r30, docs/hil.md)."""
+    scale = period / SHIPPED_PERIOD
+    tracker = perception.tracker
+    unset = [k for k in TRACKER_CLOCKS if k not in tracker.model_fields_set]
+    if scale <= 1.0 or not unset:
+        return perception
+    scaled = tracker.model_copy(update={k: getattr(tracker, k) * scale for k in unset})
+    return perception.model_copy(update={"tracker": scaled})
 
 
 class DaemonConfig(_Section):
@@ -297,6 +314,7 @@ class DaemonConfig(_Section):
             update={"workspace": ws_tuple, "control_period": period, "dwa": dwa}
         )
         _check_sizes(updates["planning"])
+        updates["perception"] = _tracker_clocks_for(self.perception, period)
 
         # one robot: the motors' wheel radius is the planner's
         r_motor, r_plan = self.motors.transmission.wheel_radius, self.planning.robot.wheel_radius

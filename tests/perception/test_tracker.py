@@ -272,7 +272,7 @@ def test_a_velocity_is_held_while_the_track_is_seen_only_in_pieces() -> None:
         reported = []
         for k in range(start + 20, start + 20 + pieces):
             true = np.array([12.0, 18.0]) + v * (k - start) * DT
-            out = tr.update(k * DT, [true + [-0.4, -0.5]], [0.2], everywhere, partial=[True])
+            out = tr.update(k * DT, [true + np.array([-0.4, -0.5])], [0.2], everywhere, partial=[True])
             reported.append(np.asarray(out.velocity[0]))
         for k in range(start + 20 + pieces, start + 80):  # out of every view
             out = tr.update(k * DT, np.zeros((0, 2)), np.zeros(0), nowhere)

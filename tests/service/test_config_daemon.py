@@ -73,6 +73,19 @@ def test_sim_resolves_pose_workspace_goal_and_derived_planning_keys() -> None:
     assert cfg.goal_policy_model.workspace == cfg.workspace
 
 
+def test_the_tracker_memory_counts_cycles_below_the_shipped_rate() -> None:
+    # at 0.8 Hz (1.25 s, a slow computer's rate) the tracker's clocks grow 12.5 times: a tentative
+    # track survives to the next cycle, an obstacle out of view is remembered 100 cycles
+    slow = parse_config({"workspace": WS, "control": {"rate_hz": 0.8}}).perception.pipeline_params().tracker
+    assert (slow.max_age, slow.tentative_max_age) == (pytest.approx(125.0), pytest.approx(12.5))
+    for rate in (10.0, 20.0):  # the shipped rate and faster: as configured
+        fast = parse_config({"workspace": WS, "control": {"rate_hz": rate}}).perception.pipeline_params().tracker
+        assert (fast.max_age, fast.tentative_max_age) == (10.0, 1.0)
+    kept = parse_config({"workspace": WS, "control": {"rate_hz": 0.8}, "perception": {"tracker": {"max_age": 20.0}}})
+    tracker = kept.perception.pipeline_params().tracker
+    assert (tracker.max_age, tracker.tentative_max_age) == (20.0, pytest.approx(12.5))
+
+
 def test_an_explicit_dynamic_window_time_is_kept() -> None:
     cfg = parse_config({"workspace": WS, "control": {"rate_hz": 2.0}, "planning": {"dwa": {"window_time": 0.2}}})
     assert (cfg.planning.control_period, cfg.planning.dwa.window_time) == (pytest.approx(0.5), pytest.approx(0.2))
