@@ -256,9 +256,9 @@ def test_a_track_seen_moving_stays_moving_until_its_speed_drops() -> None:
 
 def test_a_velocity_is_held_while_the_track_is_seen_only_in_pieces() -> None:
     # a 0.8 m crosser at 0.25 m/s seen whole for 2 s (keep_moving off), then only in pieces cut
-    # by the image's edge, then not at all: its
-    # velocity stays reported for velocity_hold, then it is reported static; with no hold the
-    # grown uncertainty reports it static at once (the moving_crossing collisions, sensors mode)
+    # by the image's edge, then not at all: its velocity stays reported for velocity_hold, then
+    # it is reported static; with no hold the grown uncertainty reports it static at once (the
+    # moving_crossing collisions, sensors mode)
     v = np.array([0.0, -0.25])
 
     def run(hold: float, pieces: int) -> list[np.ndarray]:
