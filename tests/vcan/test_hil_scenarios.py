@@ -648,9 +648,11 @@ def test_command_stall_the_watchdog_disarms_and_robotd_rearms_explicitly(bench: 
     assert sum("WATCHDOG_TIMER_EXPIRED" in line for line in bench.sim.axis_log()) >= 2, bench.sim.axis_log()
     frames = bench.tap.frames(after=t_freeze)
     # the freeze's frames only: once thawed, robotd re-arms and drives on (within the sleep above
-    # when it is quick, or before a late test process reads the frames)
+    # when it is quick, or before a late test process reads the frames); the wheels coast for a
+    # while after the watchdog, and the last two encoder estimates before the thaw show them standing
     still = wheels_still_at(frames, nodes, t_freeze, before=t_thaw)
-    assert still < t_thaw - 1.0, "the wheels still turned while robotd was frozen"
+    assert still <= t_thaw - 2.0 * bench.rates.encoder_period, (
+        f"the wheels still turned {t_thaw - still:.3f} s before the thaw: they did not stop while robotd was frozen")
     # robotd notices and reports it
     fault = bench.watch.wait_for_event("fault", 60.0, mark)
     assert fault["stamp_ns"] / 1e9 >= t_thaw - 0.05, f"a fault before the stall: {fault}"
