@@ -3,6 +3,9 @@
     robotd-bench nav --scenario env1 --scenario u_trap --planner dwa-impa --planner classic-dwa \
         --seeds 5 --perception ideal --output bench-out/nav --jobs 2
 
+    robotd-bench nav --config tests/bench/slow-robot.toml --scenario tests/vcan/hil_field.toml \
+        --perception sensors --ultrasonic-rate 4      # the robot a configuration describes
+
 Each run drives the World's physics with the Controller (robotd.planning.controller, the project's
 only control path) until reached / collision / unreachable / timeout (see nav_episode). Writes
 OUT/runs.json (one record per run), OUT/summary.md and OUT/figures/*.png.
@@ -29,9 +32,11 @@ from firmware_sim.world import Scenario
 from firmware_sim.world.random_field import resolve_scenario
 from firmware_sim.world.reference_path import ReferencePath, reference_path
 from firmware_sim.world.scenario import ScenarioError
+from robotd.service.config import ConfigError, load_config
 
 from . import nav_figures, nav_report, nav_sensors  # noqa: F401  (nav_sensors registers "sensors")
 from .nav_episode import PERCEPTION_MODES, PLANNERS, run_episode
+from .robot_setup import A02YYUW_RATE_HZ, BenchRobot, SensorSetup, from_daemon_config
 
 DEFAULT_SCENARIOS = ("env1", "env2", "env3")
 
@@ -47,6 +52,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seeds", type=int, default=3, help="seeds 0..N-1 per scenario and planner (default 3)")
     p.add_argument("--seed-offset", type=int, default=0, help="first seed (default 0)")
     p.add_argument("--perception", default="ideal", help=f"perception mode (known: {', '.join(sorted(PERCEPTION_MODES))})")
+    p.add_argument("--config", type=Path, help="a robotd configuration: its resolved [planning] and [perception], "
+                   "sensor mounts and camera (on or off) instead of the shipped robot's (the scenario decides the world)")
+    p.add_argument("--ultrasonic-rate", type=float, default=A02YYUW_RATE_HZ,
+                   help=f"the simulated sonars' frames per second (default {A02YYUW_RATE_HZ:g}, the A02YYUW's)")
     p.add_argument("-o", "--output", "--out", dest="out", type=Path, default=Path("bench-out/nav"),
                    help="output folder (default bench-out/nav; --out: old name)")
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="parallel runs (default: the machine's cores)")
@@ -62,6 +71,16 @@ def main(args: argparse.Namespace) -> int:
     if args.seeds < 1 or args.jobs < 1:
         print("robotd-bench nav: --seeds and --jobs must be >= 1", file=sys.stderr)
         return 2
+    if not (math.isfinite(args.ultrasonic_rate) and args.ultrasonic_rate > 0):
+        print("robotd-bench nav: --ultrasonic-rate must be a positive number of frames per second", file=sys.stderr)
+        return 2
+    robot = BenchRobot(sensors=SensorSetup(ultrasonic_rate_hz=args.ultrasonic_rate))
+    if args.config is not None:
+        try:
+            robot = from_daemon_config(load_config(args.config), str(args.config), args.ultrasonic_rate)
+        except ConfigError as err:
+            print(f"robotd-bench nav: --config {err}", file=sys.stderr)
+            return 2
     try:
         scenarios = [resolve_scenario(s) for s in (args.scenario or DEFAULT_SCENARIOS)]
     except ScenarioError as err:
@@ -75,6 +94,7 @@ def main(args: argparse.Namespace) -> int:
         jobs=args.jobs,
         progress=not args.quiet,
         record_trajectory=not args.no_trajectories,
+        robot=robot,
     )
     written = write_outputs(result, args.out)
     print((args.out / "summary.md").read_text())
@@ -83,10 +103,12 @@ def main(args: argparse.Namespace) -> int:
     return 0
 
 
-def _task(args: tuple[Scenario, str, int, str, ReferencePath | None, dict[str, Any] | None, bool]) -> dict[str, Any]:
-    scenario, planner, seed, perception, ref, overrides, record = args
+def _task(
+    args: tuple[Scenario, str, int, str, ReferencePath | None, dict[str, Any] | None, bool, BenchRobot],
+) -> dict[str, Any]:
+    scenario, planner, seed, perception, ref, overrides, record, robot = args
     try:
-        return run_episode(scenario, planner, seed, perception, ref, overrides, record)
+        return run_episode(scenario, planner, seed, perception, ref, overrides, record, robot)
     except Exception as exc:  # one broken run is reported, not fatal to the benchmark
         return {
             "scenario": scenario.name,
@@ -110,15 +132,18 @@ def run_benchmark(
     progress: bool = True,
     overrides: dict[str, Any] | None = None,
     record_trajectory: bool = True,
+    robot: BenchRobot | None = None,
 ) -> dict[str, Any]:
     """Run every scenario x planner x seed; returns {"meta", "runs", "scenarios", "references"}.
 
-    jobs > 1 runs in a process pool; runs come back sorted by scenario, planner, seed.
+    jobs > 1 runs in a process pool; runs come back sorted by scenario, planner, seed. robot:
+    the robot a configuration describes (robot_setup; default the shipped one).
     """
+    robot = robot or BenchRobot()
     t0 = time.perf_counter()
     refs = {sc.name: reference_path(sc) for sc in scenarios}
     tasks = [
-        (sc, planner, int(seed), perception, refs[sc.name], overrides, record_trajectory)
+        (sc, planner, int(seed), perception, refs[sc.name], overrides, record_trajectory, robot)
         for sc in scenarios
         for planner in planners
         for seed in seeds
@@ -145,6 +170,8 @@ def run_benchmark(
         "perception": perception,
         "jobs": jobs,
         "overrides": overrides or {},
+        "robot": robot.source,
+        "ultrasonic_rate_hz": robot.sensors.ultrasonic_rate_hz,
         "wall_s": time.perf_counter() - t0,
         "cpu_count": os.cpu_count(),
     }

@@ -35,6 +35,7 @@ from robotd.planning.params import ControllerParams
 from robotd.planning.types import Goal, Observation
 
 from . import nav_metrics as m
+from .robot_setup import BenchRobot, SensorSetup
 from .world_obstacles import ideal_obstacles
 
 PLANNERS = ("classic-dwa", "dwa-mpa", "dwa-impa")
@@ -51,10 +52,10 @@ class Perceived:
 
 
 Perception = Callable[[World], Perceived]
-PerceptionFactory = Callable[[World, int], Perception]
+PerceptionFactory = Callable[[World, int, SensorSetup], Perception]
 
 
-def _ideal(world: World, seed: int) -> Perception:
+def _ideal(world: World, seed: int, setup: SensorSetup) -> Perception:
     def observe(w: World) -> Perceived:
         return Perceived(w.robot_pose, w.encoder_speeds(), ideal_obstacles(w))
 
@@ -65,18 +66,22 @@ PERCEPTION_MODES: dict[str, PerceptionFactory] = {"ideal": _ideal}
 
 
 def register_perception(name: str, factory: PerceptionFactory) -> None:
-    """Add a perception mode (e.g. "sensors": simulated ultrasonic + camera + tracker + odometry)."""
+    """Add a perception mode (e.g. "sensors": simulated ultrasonic + camera + tracker + odometry);
+    its factory gets the world, the seed and the robot's SensorSetup (which "ideal" ignores)."""
     PERCEPTION_MODES[name] = factory
 
 
 def controller_params(
-    planner: str, seed: int, scenario: Scenario, overrides: dict[str, Any] | None = None
+    planner: str, seed: int, scenario: Scenario, overrides: dict[str, Any] | None = None,
+    robot: BenchRobot | None = None,
 ) -> ControllerParams:
-    """The controller's configuration for a run: defaults, the planner, the seed and the field's size.
+    """The controller's configuration for a run: defaults (or the robot's [planning]), the
+    planner, the seed and the field's size.
 
-    overrides: nested dict merged into the defaults (e.g. {"global_planner": {"mpa": {"iterations": 30}}}).
+    overrides: nested dict merged on top (e.g. {"global_planner": {"mpa": {"iterations": 30}}}).
     """
     base = ControllerParams().model_dump()
+    _merge(base, (robot or BenchRobot()).planning)
     base.update(planner=planner, seed=seed, workspace=(0.0, 0.0, scenario.world.width, scenario.world.height))
     _merge(base, overrides or {})
     return ControllerParams.model_validate(base)
@@ -98,19 +103,22 @@ def run_episode(
     reference: ReferencePath | None = None,
     overrides: dict[str, Any] | None = None,
     record_trajectory: bool = True,
+    robot: BenchRobot | None = None,
 ) -> dict[str, Any]:
     """Run one scenario with one planner and seed; returns the run's JSON-ready record.
 
     reference: the scenario's reference path (for reference_length_m and reference_deviation_m).
-    overrides: controller parameter overrides (see controller_params).
+    overrides: controller parameter overrides (see controller_params). robot: the robot a daemon
+    configuration describes (robot_setup; default: the shipped robot at 10 Hz).
     """
+    robot = robot or BenchRobot()
     if perception not in PERCEPTION_MODES:
         raise ValueError(f"unknown perception mode {perception!r} (known: {', '.join(sorted(PERCEPTION_MODES))})")
     wall0 = time.perf_counter()
     world = World(scenario, seed=seed)
-    params = controller_params(planner, seed, scenario, overrides)
+    params = controller_params(planner, seed, scenario, overrides, robot)
     ctl = Controller(params)
-    observe = PERCEPTION_MODES[perception](world, seed)
+    observe = PERCEPTION_MODES[perception](world, seed, robot.sensors)
     g = scenario.goal
     goal = Goal(g.x, g.y, yaw=g.yaw, tolerance=g.tolerance)
     period = params.control_period
@@ -169,6 +177,7 @@ def run_episode(
         "scenario": scenario.name,
         "planner": planner,
         "perception": perception,
+        "robot": robot.source,
         "seed": seed,
         "expect": scenario.expect,
         "status": status,
