@@ -110,6 +110,13 @@ class _Counters:
 
 
 # --------------------------------------------------------------------------- telemetry
+#: Topics whose puts wait for the link instead of being dropped: zenoh's default (DROP) loses a put
+#: that finds its batch queue exhausted for a moment, as in the burst robotd sends when it resumes
+#: after a stall (the HIL's r41 lost the fault event so). Waiting happens in the telemetry worker,
+#: never in the control loop; the high-rate topics keep DROP, the freshest state being what matters.
+TOPIC_CONGESTION: dict[str, zenoh.CongestionControl] = {"events": zenoh.CongestionControl.BLOCK}
+
+
 class TelemetryPublisher:
     """Publishes telemetry under ``robot/<robot_id>/<topic>`` from a worker thread.
 
@@ -139,7 +146,10 @@ class TelemetryPublisher:
         self._latest: dict[str, bytes] = {}
         self._latest_lock = threading.Lock()
         self._publishers = {
-            topic: session.declare_publisher(telemetry_key(robot_id, topic), encoding=_JSON) for topic in TELEMETRY
+            topic: session.declare_publisher(
+                telemetry_key(robot_id, topic), encoding=_JSON, congestion_control=TOPIC_CONGESTION.get(topic)
+            )
+            for topic in TELEMETRY
         }
         self._queryables = []
         if serve_latest:

@@ -96,6 +96,31 @@ def test_telemetry_arrives_on_its_keys_with_its_schema(sessions: list[zenoh.Sess
         assert model.model_validate(body) == samples.all_topics("r1")[topic]
 
 
+def test_a_burst_of_events_arrives_whole(sessions: list[zenoh.Session], port: int) -> None:
+    # robotd resuming after a stall publishes its events in a burst; with zenoh's default congestion
+    # control (DROP) a put that finds the batch queue exhausted is lost (the HIL's r41 lost a fault
+    # event so; measured here with zenoh's own publisher: 17757 of 20000 puts arrived with DROP,
+    # 20000 with BLOCK). Events wait for the link instead; with DROP for events this burst lost
+    # events in 3 of 3 runs here.
+    robot = _robot(sessions, port)
+    viewer = _client(sessions, port)
+    inbox = _Inbox()
+    sub = viewer.declare_subscriber("robot/r1/events", inbox)
+    n = 20000
+    with TelemetryPublisher(robot, "r1", queue_size=n + 100, serve_latest=False) as pub:
+        assert _publish_until_seen(pub, inbox, "events", samples.event("r1", stamp_ns=1))
+        assert pub.flush()
+        with inbox.lock:
+            inbox.by_key.clear()
+        for k in range(n):
+            assert pub.publish("events", samples.event("r1", stamp_ns=2 + k).model_copy(update={"message": "x" * 1000}))
+        assert pub.flush(timeout=30.0)
+        assert wait_until(lambda: len(inbox.by_key.get("robot/r1/events", [])) >= n, timeout=10.0)
+    sub.undeclare()
+    stamps = [body["stamp_ns"] for body, _ in inbox.by_key["robot/r1/events"]]
+    assert sorted(stamps) == list(range(2, 2 + n))
+
+
 def test_dicts_are_validated_and_bad_messages_are_counted_not_raised(
     sessions: list[zenoh.Session], port: int
 ) -> None:
