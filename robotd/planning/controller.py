@@ -143,9 +143,13 @@ class Controller:
                 v = v_cap
                 diag.reason = "path blocked ahead: slowing until the re-plan"
         u_ref = twist_to_wheels(v, omega, p.robot.half_track)
+        v_floor = None
         if local.evasive:
             diag.reason = "no admissible command in the dynamic window: evading"
-        return self._finish(self._filtered(pose, u_ref, obs.obstacles, diag), t0, "navigating", diag)
+            if v < 0.0:
+                diag.reason = "no admissible command forwards: backing out of a moving obstacle's way"
+                v_floor = v
+        return self._finish(self._filtered(pose, u_ref, obs.obstacles, diag, v_floor), t0, "navigating", diag)
 
     def _map_changed(self, obstacles: ObstacleSet) -> bool:
         """For a goal proven unreachable: True (and the verdict withdrawn) once the static
@@ -407,14 +411,15 @@ class Controller:
         return PathTarget(line, s, 0.0, self.goal.xy, dist_goal, pathlib.PathIndex.build(line, s))
 
     # ------------------------------------------------------------------ output
-    def _filtered(self, pose: FloatArray, u_ref: FloatArray, obstacles: ObstacleSet, diag: Diagnostics) -> FloatArray:
+    def _filtered(self, pose: FloatArray, u_ref: FloatArray, obstacles: ObstacleSet, diag: Diagnostics,
+                  v_min: float | None = None) -> FloatArray:
         p = self.params
         diag.reference = (float(u_ref[0]), float(u_ref[1]))
         if not p.safety.enabled:
             return u_ref
         reach = p.robot.circumscribed_radius + p.robot.v_max * 1.0 + 1.0
         local = near(obstacles, pose, reach).inflated(p.robot.inflation)
-        res = self.safety.filter(pose, u_ref, self.u_prev, local)
+        res = self.safety.filter(pose, u_ref, self.u_prev, local, v_min)
         diag.qp_status, diag.qp_ms, diag.xi = res.status, res.qp_ms, res.xi
         diag.min_pseudo_distance = res.h
         if res.reason:

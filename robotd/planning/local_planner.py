@@ -67,10 +67,26 @@ class LocalPlan:
 def evasion(ev: RolloutEvaluation) -> int:
     """The candidate to take when none is admissible: the one that puts the collision off longest,
     by holding it or by braking after it, whichever collides later (`t_escape`); among equals the
-    slowest, then the one turning least (a turn swings the footprint's corners into the obstacle)."""
+    slowest, then the one turning least (a turn swings the footprint's corners into the obstacle).
+    Where some escape altogether (candidates backing out of the way: `reverse_candidates`), the
+    one that keeps the most clearance among them."""
     u = ev.controls if ev.controls.ndim == 2 else ev.controls[:, 0, :]
     latest = np.flatnonzero(ev.t_escape >= ev.t_escape.max() - 1e-9)
-    return int(latest[np.lexsort((np.abs(u[latest, 1]), u[latest, 0]))[0]])
+    if np.isinf(ev.t_escape[latest[0]]):
+        return int(latest[np.lexsort((np.abs(u[latest, 1]), -ev.clearance[latest]))[0]])
+    return int(latest[np.lexsort((np.abs(u[latest, 1]), np.abs(u[latest, 0])))[0]])
+
+
+def reverse_candidates(window: Window, v_c: float, robot: RobotParams, dwa: DWAParams, speed: float) -> FloatArray:
+    """(C, 2) backing-up candidates (v < 0, ω) for an evasion: v down to -speed [m/s] as far as the
+    braking limit reaches in one window from v_c, ω across the window; empty where the robot is
+    too fast to reverse within one window, or speed is 0."""
+    v_lo = max(-speed, v_c - robot.decel_max * dwa.window_time)
+    v_hi = min(0.0, v_c + robot.accel_max * dwa.window_time)
+    if speed <= 0.0 or v_lo >= 0.0 or v_lo > v_hi:
+        return np.zeros((0, 2))
+    grid = sample_window(Window(v_lo, v_hi, window.w_lo, window.w_hi), robot, dwa, v_lo, 0.0)
+    return grid[grid[:, 0] < 0.0]
 
 
 class LocalPlanner:
@@ -146,7 +162,12 @@ class LocalPlanner:
         if receding:
             self._update_population(grid, scores, old, moved)
         if not ev.admissible.any():
-            # nothing can stop in time (a moving obstacle closing in)
+            # nothing forwards stays clear (a moving obstacle closing in, or standing in its way):
+            # backing out of its way is an evasion too, where the robot is slow enough for it
+            back = reverse_candidates(window, v_c, robot, dwa, self.local.evade_reverse_speed)
+            if len(back):
+                candidates = np.concatenate([candidates, back])
+                ev = evaluate_rollouts(pose, candidates, local_obs, robot, dwa, h0=ev.h0)
             best = evasion(ev)
             v, w = float(candidates[best, 0]), float(candidates[best, 1])
             return LocalPlan(v, w, -math.inf, ev.poses[best], len(grid), 0, False, evasive=True)

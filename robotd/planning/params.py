@@ -114,6 +114,11 @@ class LocalPlannerParams(_Params):
     lookahead: float = Field(1.0, gt=0, description="carrot distance along the global path [m]")
     track_gain: float = Field(0.6, ge=0, description="K of eq 14's tracking term: yaw rate per saturated error [rad/s]")
     track_saturation: float = Field(0.2, gt=0, description="1/μ of eq 14: the lateral error where sat() saturates [m]")
+    evade_reverse_speed: float = Field(
+        0.2, ge=0, le=5,
+        description="when no forward command stays clear of a moving obstacle, the evasion may back up this fast "
+        "[m/s], even where robot.v_min is 0 (0: never)",
+    )
 
 
 class SafetyFilterParams(_Params):

@@ -5,7 +5,7 @@ N0 = I - J⁺J, is zero and the literal law has no avoidance term. Instead, over
 speeds u = (v_L, v_R):
 
     minimise   |u - (u_ref + w_escape u_esc)|²
-    subject to wheel speed and acceleration limits, v >= v_min,
+    subject to wheel speed and acceleration limits, v >= v_min (lower for an evasion backing up),
                ∇G_jk(p_j)ᵀ (ṗ_j(u) - v_k) >= -γ max(G_jk(p_j), 0)   for the nearest (point, obstacle) pairs
 
 where p_j are the centres of the body's covering circles, ṗ_j(u) = L_j(θ) M u with
@@ -105,9 +105,11 @@ class SafetyFilter:
             warm_starting=True,
         )
 
-    def filter(self, pose: ArrayLike, u_ref: ArrayLike, u_prev: ArrayLike, obstacles: ObstacleSet) -> SafetyResult:
+    def filter(self, pose: ArrayLike, u_ref: ArrayLike, u_prev: ArrayLike, obstacles: ObstacleSet,
+               v_min: float | None = None) -> SafetyResult:
         """pose (3,), u_ref: the planner's wheel speeds, u_prev: the last commanded wheel speeds,
-        obstacles: inflated by the robot's circle radius + margin, at the current time."""
+        obstacles: inflated by the robot's circle radius + margin, at the current time; v_min
+        [m/s]: a lower bound on v below robot.v_min for this command (an evasion that backs up)."""
         t0 = time.perf_counter()
         robot, prm = self.robot, self.params
         pose = np.asarray(pose, dtype=float)
@@ -133,7 +135,7 @@ class SafetyFilter:
                 lo_i = hi_i = float(np.clip(u_prev[i], -w_max, w_max))
             lo[i], hi[i] = lo_i, hi_i
         A[2] = self.m_wheel[0]  # v = (v_L + v_R) / 2
-        lo[2], hi[2] = robot.v_min, robot.v_max
+        lo[2], hi[2] = robot.v_min if v_min is None else min(robot.v_min, v_min), robot.v_max
 
         h_min, xi, target = math.inf, 0.0, u_ref.copy()
         n_active = 0
