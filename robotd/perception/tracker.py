@@ -90,7 +90,7 @@ class TrackerParams(BaseModel):
         "while that is >= static_speed",
     )
     keep_moving_after: int = Field(
-        10, ge=1, le=1000, description="cycles in a row with a significant velocity that a detection observed "
+        5, ge=1, le=1000, description="cycles in a row with a significant velocity that a detection observed "
         "before keep_moving holds it (a static obstacle's false velocity lasts a few cycles)",
     )
     cover_tolerance: float = Field(

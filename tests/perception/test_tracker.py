@@ -321,3 +321,27 @@ def test_a_much_smaller_detection_inside_a_track_is_a_partial_view() -> None:
     assert out.center[0] == pytest.approx(centre, abs=0.03)
     assert np.all(out.velocity[0] == 0.0)
     assert tr.stats["covered_detections"] == 20
+
+
+def _reported_moving_fraction(speed: float, seeds: int = 10, noise: float = 0.04) -> float:
+    """Whole detections of a 0.8 m disc at `speed` [m/s] (centre noise `noise` m per axis) at 10 Hz
+    for 8 s: the fraction of the cycles after the first 3 s with a reported speed above 0.15 m/s."""
+    fractions = []
+    for seed in range(seeds):
+        rng = np.random.default_rng(seed)
+        tr = ObstacleTracker()
+        reported = []
+        for k in range(80):
+            out = tr.update(k * DT, [np.array([3.0, 2.0 - speed * k * DT]) + rng.normal(0.0, noise, 2)], [0.8], everywhere)
+            reported.append(float(np.hypot(*out.velocity[0])) if len(out) else 0.0)
+        fractions.append(float(np.mean(np.array(reported[30:]) > 0.15)))
+    return float(np.mean(fractions))
+
+
+def test_a_crosser_at_the_significance_threshold_is_reported_moving():
+    # the filter's steady-state velocity std is 0.10 m/s, so 2.5 std is 0.25 m/s: the speed of
+    # moving_crossing's slower crossers, whose significance flickers from cycle to cycle; with
+    # keep_moving_after 10 such a crosser was reported moving in 63 % of the cycles (seeds 0-19),
+    # and moving_crossing seed 3 (sensors) drove into one reported standing
+    assert _reported_moving_fraction(0.25) >= 0.9
+    assert _reported_moving_fraction(0.0) == 0.0  # a static disc under the same noise stays static
