@@ -218,7 +218,7 @@ def test_endpoints_point_the_daemons_drivers_at_the_rig(rig: SimRig) -> None:
                 await asyncio.sleep(0.02)
             return driver.ranges()
         finally:
-            driver.close()
+            await driver.shutdown()
 
     ranges = asyncio.run(sonars())
     assert ranges["left"] == pytest.approx(SIDE_WALL_RANGE, abs=0.02)
