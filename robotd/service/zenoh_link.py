@@ -111,9 +111,9 @@ class _Counters:
 
 # --------------------------------------------------------------------------- telemetry
 #: Topics whose puts wait for the link instead of being dropped: zenoh's default (DROP) loses a put
-#: that finds its batch queue exhausted for a moment, as in the burst robotd sends when it resumes
-#: after a stall (the HIL's r41 lost the fault event so). Waiting happens in the telemetry worker,
-#: never in the control loop; the high-rate topics keep DROP, the freshest state being what matters.
+#: that finds its batch queue exhausted for a moment, as in a burst (robotd sends one when it
+#: resumes after a stall). Waiting happens in the telemetry worker, never in the control loop; the
+#: high-rate topics keep DROP, the freshest state being what matters.
 TOPIC_CONGESTION: dict[str, zenoh.CongestionControl] = {"events": zenoh.CongestionControl.BLOCK}
 
 

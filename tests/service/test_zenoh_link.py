@@ -98,10 +98,9 @@ def test_telemetry_arrives_on_its_keys_with_its_schema(sessions: list[zenoh.Sess
 
 def test_a_burst_of_events_arrives_whole(sessions: list[zenoh.Session], port: int) -> None:
     # robotd resuming after a stall publishes its events in a burst; with zenoh's default congestion
-    # control (DROP) a put that finds the batch queue exhausted is lost (the HIL's r41 lost a fault
-    # event so; measured here with zenoh's own publisher: 17757 of 20000 puts arrived with DROP,
-    # 20000 with BLOCK). Events wait for the link instead; with DROP for events this burst lost
-    # events in 3 of 3 runs here.
+    # control (DROP) a put that finds the batch queue exhausted is lost (zenoh's own publisher here:
+    # 17757 of 20000 puts arrived with DROP, 20000 with BLOCK). Events wait for the link instead;
+    # with DROP for events this burst lost events in 3 of 3 runs here.
     robot = _robot(sessions, port)
     viewer = _client(sessions, port)
     inbox = _Inbox()

@@ -280,8 +280,8 @@ def bench(vcan_channel: str, tmp_path_factory: pytest.TempPathFactory, hil_out: 
     tmp = tmp_path_factory.mktemp("hil-faults")
     login = write_credentials(tmp / "zenoh-credentials.txt")
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    watch = ZenohWatch("hil", endpoint, login.user, login.password)
     rates = calibration.rates
+    watch = ZenohWatch("hil", endpoint, login.user, login.password, lease=rates.zenoh_lease)
     config = render_robotd_config(
         tmp / "robotd.toml",
         channel=vcan_channel,

@@ -33,9 +33,12 @@ class ZenohWatch:
     """Peer session connecting to robotd's `endpoint` (tcp/127.0.0.1:PORT), logged in as `user`
     with `password` (robotd's [zenoh.auth]: the ACL lets its operators send commands), subscribed
     to robot/`robot_id`/**. It can be opened before robotd listens: a peer retries its connect
-    endpoint (every 0.2 s, backing off to 1 s) until robotd is there."""
+    endpoint (every 0.2 s, backing off to 1 s) until robotd is there. `lease` [s]: this session's
+    zenoh lease, as robotd's: each side expires the other by the other's lease, so a robotd frozen
+    longer than this session's lease may, as it resumes, close the link before it reads the
+    keep-alives waiting in its socket (and lose what it publishes meanwhile: r41, r44)."""
 
-    def __init__(self, robot_id: str, endpoint: str, user: str, password: str) -> None:
+    def __init__(self, robot_id: str, endpoint: str, user: str, password: str, lease: float = 10.0) -> None:
         self.robot_id = robot_id
         self.endpoint = endpoint
         conf = zenoh.Config()
@@ -48,6 +51,7 @@ class ZenohWatch:
                                                        "period_increase_factor": 2}))
         conf.insert_json5("scouting/multicast/enabled", "false")
         conf.insert_json5("transport/auth/usrpwd", json.dumps({"user": user, "password": password}))
+        conf.insert_json5("transport/link/tx/lease", json.dumps(round(lease * 1000.0)))
         self._prefix = f"robot/{robot_id}/"
         self._messages: list[Received] = []
         self._cond = threading.Condition()
