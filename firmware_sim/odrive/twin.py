@@ -11,7 +11,8 @@ when the twin runs as its own process. Each `tick(dt)` advances the twin's simul
 5. the transmit link releases what is due onto the bus.
 
 Faults (switchable at run time, from any thread): frame loss and delay per direction, a silent
-node (sends nothing, hears nothing: its watchdog expires), an injected axis error (disarms).
+node (sends nothing, hears nothing: its watchdog expires), an injected axis error (disarms), a
+reboot (the axis starts IDLE without errors and its position estimate counts from zero again).
 Run `tick` yourself for deterministic tests, or `start()` a thread / ``await run()`` for real time.
 """
 
@@ -152,6 +153,7 @@ class OdriveTwin:
         self.counters: Counter[str] = Counter()
         self.now = 0.0
         self._silent: set[int] = set()
+        self._position_zero = dict.fromkeys(self.config.node_ids, 0.0)  # [turns] plant position at the last boot
         self._next_heartbeat = dict.fromkeys(self.config.node_ids, 0.0)
         self._next_encoder = dict.fromkeys(self.config.node_ids, 0.0)
         self._lock = threading.RLock()
@@ -184,6 +186,16 @@ class OdriveTwin:
         with self._lock:
             self._axis(node_id).raise_error(bits, motor_flag=bool(bits & AxisError.MOTOR_FAILED))
             self.counters["injected_errors"] += 1
+
+    def reboot(self, node_id: int) -> None:
+        """Restart the node's firmware: the axis is IDLE with no errors, its position estimate
+        starts again from zero where the wheel stands (silence it first for a boot that takes time)."""
+        with self._lock:
+            self._axis(node_id)
+            self.axes[node_id] = OdriveAxis(node_id, self.config.axis_settings())
+            index = self.config.node_ids.index(node_id)
+            self._position_zero[node_id] = float(self.plant.positions()[index])
+            self.counters["reboots"] += 1
 
     def _links(self, direction: Direction) -> list[LossyDelayLink[can.Message]]:
         if direction not in ("rx", "tx", "both"):
@@ -250,7 +262,7 @@ class OdriveTwin:
             self.counters["other_device_frames"] += 1
             return
         index = self.config.node_ids.index(node_id)
-        position = float(self.plant.positions()[index])
+        position = float(self.plant.positions()[index]) - self._position_zero[node_id]
         velocity = float(self.plant.velocities()[index])
         self.counters["frames_applied"] += 1
         for answer in axis.handle(message, now, position, velocity):
@@ -265,7 +277,8 @@ class OdriveTwin:
                 self._next_heartbeat[node_id] = _next_due(self._next_heartbeat[node_id], self.config.heartbeat_period, now)
             period = self.config.encoder_period
             if period > 0.0 and now >= self._next_encoder[node_id]:
-                estimate = EncoderEstimates(float(positions[index]), float(velocities[index]))
+                position = float(positions[index]) - self._position_zero[node_id]
+                estimate = EncoderEstimates(position, float(velocities[index]))
                 self._transmit(node_id, estimate, now)
                 self._next_encoder[node_id] = _next_due(self._next_encoder[node_id], period, now)
 

@@ -364,6 +364,10 @@ class SimRig:
         """The wheel's node sends nothing and hears nothing (its watchdog expires)."""
         self._running(self._odrive, "set_can_silent").set_silent(self._node(wheel), silent)
 
+    def reboot_can_node(self, wheel: Wheel) -> None:
+        """The wheel's node restarts: IDLE, no errors, its position estimate from zero again."""
+        self._running(self._odrive, "reboot_can_node").reboot(self._node(wheel))
+
     def inject_motor_error(self, wheel: Wheel, bits: int = int(AxisError.MOTOR_FAILED)) -> None:
         """Set axis error bits on the wheel's axis and disarm it (Clear_Errors clears them)."""
         self._running(self._odrive, "inject_motor_error").inject_axis_error(self._node(wheel), bits)

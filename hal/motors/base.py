@@ -56,7 +56,9 @@ class WheelState:
 
     position: wheel angle [rad], cumulative, positive rolling forward; velocity: rim speed [m/s],
     positive forward (REP-103 x). None until the first encoder estimate. Ages in seconds (inf
-    if never heard).
+    if never heard). position_epoch counts the times the node fell silent on the bus for longer
+    than the heartbeat timeout and spoke again: it may have restarted, so positions of different
+    epochs are not comparable (odometry re-baselines).
     """
 
     node_id: int
@@ -70,6 +72,7 @@ class WheelState:
     encoder_age: float
     bus_voltage: float | None = None
     bus_current: float | None = None
+    position_epoch: int = 0
 
 
 @dataclass(frozen=True, slots=True)

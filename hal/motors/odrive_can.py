@@ -101,6 +101,8 @@ class _AxisTrack:
     bus_current: float | None = None
     bus_seq: int = 0
     heartbeat_lost: bool = False
+    frame_stamp: float | None = None  # [s] the receive time stamp of the node's last frame
+    position_epoch: int = 0  # silences on the bus after which the node spoke again
 
 
 def _file_descriptor(bus: can.BusABC) -> int | None:
@@ -294,6 +296,7 @@ class OdriveCanMotors(MotorDriver):
             self.health.count("other_host_frames")
             return
         track = self._tracks[wheel]
+        self._note_silence(track, float(frame.timestamp) if frame.timestamp > 0 else now)
         if isinstance(message, Heartbeat):
             self.health.count("heartbeats")
             track.heartbeat = message
@@ -316,6 +319,18 @@ class OdriveCanMotors(MotorDriver):
             track.bus_current = message.current
             track.bus_seq += 1
         self._notify()
+
+    def _note_silence(self, track: _AxisTrack, stamp: float) -> None:
+        """A node that was silent on the bus for longer than the heartbeat timeout may have
+        restarted (an ODrive's position estimate then starts over): a new position epoch, and the
+        old position is forgotten. Measured on the frames' receive time stamps (the kernel's on
+        SocketCAN), so frames that waited in the socket while this process was stalled are no
+        silence: the node kept counting and its positions stay comparable."""
+        last, track.frame_stamp = track.frame_stamp, stamp
+        if last is not None and stamp - last > self.config.heartbeat_timeout:
+            track.position_epoch += 1
+            track.position_turns = track.velocity_turns = track.encoder_time = None
+            self.health.count("node_silences")
 
     def _plausible_estimate(self, message: EncoderEstimates) -> bool:
         """An estimate a wheel can give: |velocity| within _OVERSPEED_FACTOR times the configured
@@ -382,6 +397,7 @@ class OdriveCanMotors(MotorDriver):
                     encoder_age=_age(now, track.encoder_time),
                     bus_voltage=track.bus_voltage,
                     bus_current=track.bus_current,
+                    position_epoch=track.position_epoch,
                 )
             )
         return states

@@ -189,7 +189,7 @@ class Daemon:
         self._ready_at = 0.0
         self._goal_since = 0.0
         self._time_to_goal: float | None = None
-        self._motor_generation = 0
+        self._motor_generation = (0, 0, 0)  # (driver generation, left, right position epoch)
         self._collision_logged = False
         self._error_logged = 0
 
@@ -554,8 +554,10 @@ class Daemon:
         stamp = now_ns()
         ms = self.motors.state()
         self.last_state = ms
-        if self.motors.generation != self._motor_generation:  # a fresh driver: positions restart
-            self._motor_generation = self.motors.generation
+        # a fresh driver, or a node back from a silence (it may have restarted): positions restart
+        generation = (self.motors.generation, ms.left.position_epoch, ms.right.position_epoch)
+        if generation != self._motor_generation:
+            self._motor_generation = generation
             self.odometry.rebase()
         max_age = cfg.safety.encoders.max_age  # an old estimate is no measurement: skipped, NaN
         fresh = [w.encoder_age <= max_age for w in (ms.left, ms.right)]

@@ -331,6 +331,31 @@ def test_injected_motor_error_disarms(buses: tuple[can.BusABC, can.BusABC]) -> N
     assert twin.axes[0].axis_error == 0 and twin.axes[0].motor_flags == 0
 
 
+def test_a_rebooted_node_is_idle_and_counts_its_position_from_zero(buses: tuple[can.BusABC, can.BusABC]) -> None:
+    twin, host, plant = make(buses)
+    arm(twin, host, 0)
+    host.send(0, SetInputVel(2.0, 0.0))
+    run(twin, 0.5)
+    host.send(0, SetInputVel(0.0, 0.0))
+    run(twin, 0.1)
+    before = of(host.drain(), 0, EncoderEstimates)[-1]
+    assert before.position == pytest.approx(1.0, abs=0.05)  # [turns] 2 turns/s for 0.5 s
+    twin.reboot(0)
+    run(twin, 0.15)
+    out = host.drain()
+    assert of(out, 0, Heartbeat)[-1] == Heartbeat(0, AxisState.IDLE, 0, 0, 0)
+    assert of(out, 0, EncoderEstimates)[-1].position == pytest.approx(0.0, abs=1e-9)
+    assert of(out, 1, EncoderEstimates)[-1].position == 0.0  # the other node did not move or reboot
+    host.send(0, GetRequest(Cmd.GET_ENCODER_ESTIMATES))
+    twin.tick(DT)
+    assert of(host.drain(), 0, EncoderEstimates)[-1].position == pytest.approx(0.0, abs=1e-9)
+    arm(twin, host, 0)  # the wheel rolls on from the new zero
+    host.send(0, SetInputVel(2.0, 0.0))
+    run(twin, 0.25)
+    assert of(host.drain(), 0, EncoderEstimates)[-1].position == pytest.approx(0.5, abs=0.05)
+    assert plant.positions()[0] == pytest.approx(1.5, abs=0.05) and twin.counters["reboots"] == 1
+
+
 def test_threaded_runner_answers_in_real_time(buses: tuple[can.BusABC, can.BusABC]) -> None:
     twin, host, _ = make(buses)
     with twin:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import math
+import time
 import uuid
 from collections.abc import Awaitable, Callable, Iterator
 from dataclasses import dataclass
@@ -239,6 +240,55 @@ def test_silent_node_is_a_heartbeat_loss_fault(rig: Rig) -> None:
             await eventually(lambda: driver.state().health["fault"] is None, "no fault after the re-arm")
         finally:
             commanding.cancel()
+            await driver.shutdown()
+
+    scenario(body)
+
+
+def test_a_node_back_from_a_silence_starts_a_new_position_epoch(rig: Rig) -> None:
+    """A node silent for longer than the heartbeat timeout may have rebooted (its position counts
+    from zero again): the driver says so per wheel, and forgets the old position."""
+    async def body() -> None:
+        driver = rig.driver()
+        await driver.configure()
+        await driver.activate()
+        try:
+            await drive(driver, 0.3, 0.3, 0.5)
+            before = driver.state()
+            assert before.right.position is not None and before.right.position > 0.3
+            assert (before.left.position_epoch, before.right.position_epoch) == (0, 0)
+            rig.twin.set_silent(rig.config.node_id_right)
+            await drive(driver, 0.0, 0.0, 2.0 * rig.config.heartbeat_timeout)
+            rig.twin.reboot(rig.config.node_id_right)
+            rig.twin.set_silent(rig.config.node_id_right, False)
+            await eventually(lambda: driver.state().right.position_epoch == 1, "a new epoch for the right wheel")
+            await eventually(lambda: driver.state().right.position is not None, "a position of the new epoch")
+            after = driver.state()
+            assert abs(after.right.position) < 0.05  # [rad] counted from the reboot, not 0.3+ rad
+            assert after.left.position_epoch == 0 and after.left.position == pytest.approx(before.left.position, abs=0.05)
+            assert after.health["counters"]["node_silences"] == 1
+        finally:
+            await driver.shutdown()
+
+    scenario(body)
+
+
+def test_frames_that_waited_while_the_driver_stalled_are_no_silence(rig: Rig) -> None:
+    """A stalled host process (its loop blocked longer than the heartbeat timeout) finds the
+    node's frames waiting, stamped when they arrived: the node was never silent, the epoch stays."""
+    async def body() -> None:
+        driver = rig.driver()
+        await driver.configure()
+        try:
+            await eventually(lambda: driver.state().right.position is not None, "encoder estimates")
+            frames_before = driver.state().health["counters"]["encoder_frames"]
+            time.sleep(3.0 * rig.config.heartbeat_timeout)  # the loop is blocked: nothing is read
+            await eventually(lambda: driver.state().health["counters"]["encoder_frames"] > frames_before + 20,
+                             "the waiting frames read")
+            state = driver.state()
+            assert (state.left.position_epoch, state.right.position_epoch) == (0, 0)
+            assert state.health["counters"].get("node_silences", 0) == 0
+        finally:
             await driver.shutdown()
 
     scenario(body)

@@ -141,6 +141,14 @@ class Bench:
         assert reply.status == "accepted", reply
         return mark
 
+    def far_end(self) -> tuple[float, float]:
+        """EAST or WEST, whichever is farther from robotd's pose: a leg long enough to act on
+        whatever scenario ran before (or none: the start is next to WEST)."""
+        state = self.watch.latest("state")
+        assert state is not None, "no state from robotd"
+        x, y = state["pose"]["x"], state["pose"]["y"]
+        return max((EAST, WEST), key=lambda end: (end[0] - x) ** 2 + (end[1] - y) ** 2)
+
     def wait_reached(self, target: tuple[float, float], since: int) -> dict[str, Any]:
         event = self.watch.wait_for_event(
             "goal_reached", self.timing.leg_timeout, since, accept=lambda e: (e["data"]["x"], e["data"]["y"]) == pytest.approx(target)
@@ -617,7 +625,8 @@ def test_estop_over_zenoh_stops_the_wheels_and_holds_until_resume(bench: Bench) 
 def test_command_stall_the_watchdog_disarms_and_robotd_rearms_explicitly(bench: Bench) -> None:
     nodes, timing = bench.timing.nodes, bench.timing
     slack = 0.05 + 2.0 * bench.rates.tick_period
-    mark = bench.goal(WEST)
+    target = bench.far_end()
+    mark = bench.goal(target)
     bench.wait_moving(mark)
     loop_before = bench.loop_counters()
     t_freeze = time.time()
@@ -662,7 +671,7 @@ def test_command_stall_the_watchdog_disarms_and_robotd_rearms_explicitly(bench: 
         60.0, "health naming the watchdog", mark,
     )
     bench.watch.wait_for_event("fault_cleared", timing.leg_timeout, mark)
-    bench.wait_reached(WEST, mark)
+    bench.wait_reached(target, mark)
     # re-armed only through Clear_Errors, then Set_Axis_State(CLOSED_LOOP_CONTROL)
     frames = bench.tap.frames(after=t_freeze)
     for n in nodes:
