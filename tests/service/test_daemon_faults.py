@@ -3,8 +3,6 @@ commands on 127.0.0.1, the twin's faults (a silent CAN node, a sensor that stops
 
 from __future__ import annotations
 
-import math
-
 import pytest
 
 from tests.service.conftest import free_port
@@ -137,8 +135,8 @@ def test_heartbeat_loss_stops_and_reports_then_recovers(tmp_path) -> None:
 
 def test_a_rebooted_motor_controller_does_not_move_the_odometry(tmp_path) -> None:
     """A node that falls silent while the robot stands, reboots (its encoder counts start from
-    zero) and comes back: the daemon re-arms for the next goal and its odometry continues from
-    where the robot stood (HIL r44 jumped 20 m)."""
+    zero) and comes back: the odometry stays where the robot stands (HIL r44 jumped 20 m), and
+    the daemon re-arms for the next goal."""
     port = free_port()
     cfg = sim_config(
         scenario_file(tmp_path, CORRIDOR), port, safety={"motor_fault": {"recovery_delay": 0.5, "retry_interval": 1.0}}
@@ -146,25 +144,24 @@ def test_a_rebooted_motor_controller_does_not_move_the_odometry(tmp_path) -> Non
     with RunningDaemon(cfg) as rd:
         obs = Observer(port, cfg.robot_id)
         try:
+            odometry = rd.daemon.odometry
             assert wait_for(lambda: moving(obs))
-            assert wait_for(lambda: rd.daemon.odometry.distance > 1.5)  # [m] well past the jump test's max_step
+            assert wait_for(lambda: odometry.distance > 1.5)  # [m] well past the jump test's max_step
             assert obs.command("stop").status == "accepted"
             assert wait_for(lambda: _still(obs) and max(map(abs, rd.rig.truth().wheel_speeds)) < 0.005)
-
-            def odometry_error() -> float:
-                odo, truth = rd.daemon.odometry.pose, rd.rig.truth().pose
-                return math.hypot(odo[0] - truth[0], odo[1] - truth[1]) + 0.3 * abs(math.remainder(odo[2] - truth[2], math.tau))
-
-            before = odometry_error()
+            standing = odometry.pose
             rd.rig.set_can_silent("left", True)
             assert wait_for(lambda: any("heartbeat lost: left" in e["message"] for e in obs.events("fault")))
             rd.rig.reboot_can_node("left")
             rd.rig.set_can_silent("left", False)
+            assert wait_for(lambda: rd.daemon.motors.state().left.position_epoch == 1)
+            updates = odometry.counters["updates"]
+            assert wait_for(lambda: odometry.counters["updates"] >= updates + 5)  # readings of the new epoch
+            assert odometry.pose == pytest.approx(standing, abs=0.01)
+            assert odometry.counters["jumps"] == 0 and odometry.counters["rebases"] >= 1
             assert obs.command("goal", {"x": 12.0, "y": 3.0}).status == "accepted"
             assert wait_for(lambda: obs.events("fault_cleared"), 45), "no recovery after the node came back"
             assert wait_for(lambda: moving(obs)), "the robot did not drive again after the recovery"
-            assert odometry_error() < before + 0.05, (before, odometry_error())
-            assert rd.daemon.odometry.counters["jumps"] == 0
         finally:
             obs.close()
     assert rd.error is None
