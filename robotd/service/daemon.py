@@ -177,6 +177,7 @@ class Daemon:
         self.mode = Mode.IDLE
         self.reason = ""
         self.cycle = 0
+        self.adopted_plan = False  # the last cycle's step adopted a new global plan
         self.last_command = np.zeros(2)
         self.last_obstacles = ObstacleSet.empty()
         self.last_state: MotorsState | None = None
@@ -480,7 +481,7 @@ class Daemon:
             started = loop.time()
             step_ms = self._cycle_safely(started)
             ended = loop.time()
-            record = self.stats.record(slot, started, ended, step_ms or 0.0)
+            record = self.stats.record(slot, started, ended, step_ms or 0.0, adopted=self.adopted_plan)
             self.watchdog.cycle(ended, on_time=step_ms is not None and not record.deadline_missed)
             if step_ms is None:
                 self._cycle_failed()
@@ -538,6 +539,7 @@ class Daemon:
     def _cycle(self, now: float) -> float:
         """read -> update -> write, then report; the controller's step time [ms]."""
         self.cycle += 1
+        self.adopted_plan = False
         if self.cycle_hook is not None:
             self.cycle_hook(self)
         reading = self._read(now)
@@ -545,6 +547,7 @@ class Daemon:
         self._write(u)
         self.mode, self.reason = self._mode(cmd, limits)
         self._report_cycle(now, reading, cmd, u)
+        self.adopted_plan = cmd.diagnostics.adopted_plan
         return cmd.diagnostics.step_ms
 
     def _read(self, now: float) -> Reading:
@@ -791,6 +794,7 @@ class Daemon:
         s.time_to_goal_s = self._time_to_goal
         s.cycles = st.cycles
         s.step_ms_p50, s.step_ms_p99, s.step_ms_max = st.step_ms(50), st.step_ms(99), st.max_step_ms if st.cycles else None
+        s.step_ms_p99_without_adoption, s.adopting_cycles = st.step_ms_without_adoption(99), st.adopting_cycles
         s.cycle_ms_p50, s.cycle_ms_p99, s.cycle_ms_max = st.cycle_ms(50), st.cycle_ms(99), st.max_cycle_ms if st.cycles else None
         s.overruns, s.deadline_misses, s.skipped_slots = st.overruns, st.deadline_misses, st.skipped_slots
         s.path_length_m, s.path_length_source = self.odometry.distance, "odometry"

@@ -93,11 +93,14 @@ class LoopStats:
         self.last_cycle_ms = 0.0
         self.max_cycle_ms = 0.0
         self.max_step_ms = 0.0
+        self.adopting_cycles = 0
         self._cycle = _Ring(window)
         self._step = _Ring(window)
+        self._step_plain = _Ring(window)  # the steps of cycles that adopted no global plan
 
-    def record(self, slot: float, started: float, ended: float, step_ms: float) -> CycleRecord:
-        """Account one cycle: its slot time, when its work started and ended [s], the step [ms]."""
+    def record(self, slot: float, started: float, ended: float, step_ms: float, adopted: bool = False) -> CycleRecord:
+        """Account one cycle: its slot time, when its work started and ended [s], the step [ms];
+        adopted: the step took on a new global plan (inline, or the planner worker's)."""
         cycle_ms = max(0.0, (ended - started) * 1e3)
         step_ms = step_ms if math.isfinite(step_ms) and step_ms >= 0 else 0.0
         missed = ended - slot > self.deadline
@@ -110,6 +113,10 @@ class LoopStats:
         self.max_step_ms = max(self.max_step_ms, step_ms)
         self._cycle.add(cycle_ms)
         self._step.add(step_ms)
+        if adopted:
+            self.adopting_cycles += 1
+        else:
+            self._step_plain.add(step_ms)
         return CycleRecord(cycle_ms, step_ms, missed, overran)
 
     def skipped(self, n: int) -> None:
@@ -123,6 +130,10 @@ class LoopStats:
         """The q-th percentile of the controller step time [ms]."""
         return self._step.percentile(q)
 
+    def step_ms_without_adoption(self, q: float) -> float | None:
+        """The q-th percentile of the step time [ms] over the cycles that adopted no global plan."""
+        return self._step_plain.percentile(q)
+
     def counters(self) -> dict[str, int]:
         """Integer view for the health telemetry (times in microseconds)."""
         out = {
@@ -130,8 +141,9 @@ class LoopStats:
             "overruns": self.overruns,
             "deadline_misses": self.deadline_misses,
             "skipped_slots": self.skipped_slots,
+            "adopting_cycles": self.adopting_cycles,
         }
-        for name, ring in (("cycle", self._cycle), ("step", self._step)):
+        for name, ring in (("cycle", self._cycle), ("step", self._step), ("step_without_adoption", self._step_plain)):
             for q in (50, 99):
                 value = ring.percentile(q)
                 if value is not None:

@@ -45,6 +45,8 @@ class RunSummary:
     step_ms_p50: float | None = None
     step_ms_p99: float | None = None
     step_ms_max: float | None = None
+    step_ms_p99_without_adoption: float | None = None  # the cycles that adopted no new global plan
+    adopting_cycles: int = 0
     cycle_ms_p50: float | None = None
     cycle_ms_p99: float | None = None
     cycle_ms_max: float | None = None
@@ -82,6 +84,7 @@ class RunSummary:
         lines += [
             f"control cycles:     {self.cycles} in {self.run_time_s:.1f} s",
             f"step time:          p50 {f(self.step_ms_p50, 'ms')}, p99 {f(self.step_ms_p99, 'ms')}, max {f(self.step_ms_max, 'ms')}",
+            f"step, no adoption:  p99 {f(self.step_ms_p99_without_adoption, 'ms')} ({self.adopting_cycles} cycles adopted a plan)",
             f"cycle time:         p50 {f(self.cycle_ms_p50, 'ms')}, p99 {f(self.cycle_ms_p99, 'ms')}, max {f(self.cycle_ms_max, 'ms')}",
             f"overruns:           {self.overruns} (cycles longer than the period)",
             f"deadline misses:    {self.deadline_misses} (cycles ending after their deadline)",

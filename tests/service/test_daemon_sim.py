@@ -30,6 +30,8 @@ def test_daemon_reaches_the_goal_in_the_simulator_and_publishes_telemetry(tmp_pa
     assert summary.min_clearance_m is not None and summary.min_clearance_m > 0.0
     assert summary.final_goal_distance_m is not None and summary.final_goal_distance_m < 0.6
     assert summary.cycles > 20 and summary.step_ms_p50 is not None
+    # the planner worker's plans were adopted in some cycles, and those are told apart
+    assert 1 <= summary.adopting_cycles < summary.cycles and summary.step_ms_p99_without_adoption is not None
 
     # what an operator on 127.0.0.1 saw
     states = obs.of("state")

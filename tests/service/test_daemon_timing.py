@@ -49,6 +49,17 @@ def test_stats_count_overruns_and_deadline_misses_separately() -> None:
     assert st.counters()["skipped_slots"] == 2
 
 
+def test_the_step_without_plan_adoption_is_kept_apart() -> None:
+    st = LoopStats(period=0.1, deadline=0.1)
+    for i in range(100):  # every tenth step adopted a new global plan and took 40 ms more
+        adopted = i % 10 == 0
+        st.record(slot=i * 0.1, started=i * 0.1, ended=i * 0.1 + 0.05, step_ms=45.0 if adopted else 5.0, adopted=adopted)
+    assert st.step_ms(99) == pytest.approx(45.0)
+    assert st.step_ms_without_adoption(99) == pytest.approx(5.0) and st.adopting_cycles == 10
+    c = st.counters()
+    assert c["step_without_adoption_us_p99"] == 5000 and c["step_us_p99"] == 45000 and c["adopting_cycles"] == 10
+
+
 def test_percentiles_use_a_bounded_window_and_ignore_bad_steps() -> None:
     st = LoopStats(period=0.1, deadline=0.1, window=10)
     assert st.step_ms(50) is None and st.cycle_ms(99) is None
