@@ -235,7 +235,9 @@ class MotorSupervisor:
 
     async def _arm(self) -> None:
         try:
-            if self.driver.lifecycle == "unconfigured":
+            # a node lost while nothing was wanted may have rebooted (power-up control mode and
+            # limits) and its fault may have cleared before this goal: re-configure first
+            if self._needs_reconfigure or self.driver.lifecycle == "unconfigured":
                 await self._reconfigure()
             if self._expected_errors or self.generation:
                 await self.driver.clear_and_activate()
@@ -244,6 +246,7 @@ class MotorSupervisor:
         except MotorError as exc:
             self._failed("arming", exc)
             return
+        self._needs_reconfigure = False
         self._armed("motors armed")
 
     async def _recover(self) -> None:

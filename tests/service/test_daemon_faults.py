@@ -3,6 +3,8 @@ commands on 127.0.0.1, the twin's faults (a silent CAN node, a sensor that stops
 
 from __future__ import annotations
 
+import time
+
 import pytest
 
 from tests.service.conftest import free_port
@@ -95,11 +97,16 @@ def test_stale_ultrasonic_sensor_slows_or_stops_the_robot(tmp_path, action: str)
     assert rd.error is None
 
 
-def test_heartbeat_loss_stops_and_reports_then_recovers(tmp_path) -> None:
-    port = free_port()
-    cfg = sim_config(
+def _quick_recovery_config(tmp_path, port: int):
+    """The corridor, with a motor fault re-armed 0.5 s after it clears (retries every second)."""
+    return sim_config(
         scenario_file(tmp_path, CORRIDOR), port, safety={"motor_fault": {"recovery_delay": 0.5, "retry_interval": 1.0}}
     )
+
+
+def test_heartbeat_loss_stops_and_reports_then_recovers(tmp_path) -> None:
+    port = free_port()
+    cfg = _quick_recovery_config(tmp_path, port)
     with RunningDaemon(cfg) as rd:
         obs = Observer(port, cfg.robot_id)
         try:
@@ -138,9 +145,7 @@ def test_a_rebooted_motor_controller_does_not_move_the_odometry(tmp_path) -> Non
     zero) and comes back: the odometry stays where the robot stands (HIL r44 jumped 20 m), and
     the daemon re-arms for the next goal."""
     port = free_port()
-    cfg = sim_config(
-        scenario_file(tmp_path, CORRIDOR), port, safety={"motor_fault": {"recovery_delay": 0.5, "retry_interval": 1.0}}
-    )
+    cfg = _quick_recovery_config(tmp_path, port)
     with RunningDaemon(cfg) as rd:
         obs = Observer(port, cfg.robot_id)
         try:
@@ -152,6 +157,9 @@ def test_a_rebooted_motor_controller_does_not_move_the_odometry(tmp_path) -> Non
             standing = odometry.pose
             rd.rig.set_can_silent("left", True)
             assert wait_for(lambda: any("heartbeat lost: left" in e["message"] for e in obs.events("fault")))
+            # a reboot takes longer than the heartbeat timeout (an ODrive's about a second); one
+            # that came back sooner would be no new epoch, only the odometry's jump test guards that
+            time.sleep(2.0 * cfg.motors.heartbeat_timeout)
             rd.rig.reboot_can_node("left")
             rd.rig.set_can_silent("left", False)
             assert wait_for(lambda: rd.daemon.motors.state().left.position_epoch == 1)
@@ -162,6 +170,8 @@ def test_a_rebooted_motor_controller_does_not_move_the_odometry(tmp_path) -> Non
             assert obs.command("goal", {"x": 12.0, "y": 3.0}).status == "accepted"
             assert wait_for(lambda: obs.events("fault_cleared"), 45), "no recovery after the node came back"
             assert wait_for(lambda: moving(obs)), "the robot did not drive again after the recovery"
+            # re-configured, not only re-armed: the rebooted node came up in its power-up control mode
+            assert rd.daemon.motors.counters["reconfigures"] >= 1
         finally:
             obs.close()
     assert rd.error is None
