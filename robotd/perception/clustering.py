@@ -135,6 +135,33 @@ def fit_arc_circle(points: FloatArray, iterations: int = 5) -> tuple[FloatArray,
     return origin + c, r, float(np.sqrt(np.mean(resid * resid)))
 
 
+def fit_known_radius(points: FloatArray, centre: ArrayLike, radius: float, iterations: int = 8) -> tuple[FloatArray, float]:
+    """Centre of the circle of a known radius [m] nearest (N,2) points on its surface, by
+    Gauss-Newton on the residuals |p - c| - radius from the initial centre (2,): (centre, RMS
+    residual) [m]; NaN centre and inf residual when the points cannot place it (fewer than 3, or
+    a degenerate step). A short arc places the centre well along its bisector (the points'
+    distance) and poorly along the arc."""
+    c = np.asarray(centre, dtype=float).reshape(2).copy()
+    nan = (np.full(2, np.nan), math.inf)
+    if len(points) < 3 or not (np.isfinite(c).all() and radius > 0):
+        return nan
+    for _ in range(iterations):
+        d = points - c
+        dist = np.hypot(d[:, 0], d[:, 1])
+        if np.any(dist < 1e-9):
+            return nan
+        step, _, rank, _ = np.linalg.lstsq(-d / dist[:, None], radius - dist, rcond=None)
+        if rank < 2:
+            return nan
+        c = c + step
+        if float(np.abs(step).max()) < 1e-7:
+            break
+    if not np.isfinite(c).all():
+        return nan
+    resid = np.hypot(*(points - c).T) - radius
+    return c, float(np.sqrt(np.mean(resid * resid)))
+
+
 def _arc_circle(points: FloatArray, viewpoint: FloatArray, max_radius: float, arc: ArcFitParams) -> tuple[FloatArray, float] | None:
     """The least-squares circle of a cluster that is a clean arc bulging towards the viewpoint."""
     if len(points) < arc.min_points:

@@ -42,7 +42,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from robotd.description import UltrasonicMount
 from robotd.planning.obstacles import ObstacleSet
 
-from .clustering import cluster_labels
+from .clustering import cluster_labels, fit_known_radius
 from .clustering import fit_circles as default_fit_circles
 from .tracker import ObstacleTracker, TrackerParams
 from .ultrasonic import (
@@ -138,6 +138,11 @@ class PerceptionParams(BaseModel):
         0.05, gt=0, le=math.pi, description="a sensor that turned more than this since the first echo of its history "
         "starts a new one [rad]: turning sweeps the cone over a surface, whose range then changes without motion",
     )
+    piece_fit_tolerance: float = Field(
+        0.03, gt=0, le=1, description="a camera piece (a cluster cut by the image's edge) of a moving track places its "
+        "centre when the track's circle fits the piece's points inside the image to this RMS [m]",
+    )
+    piece_fit_min_points: int = Field(5, ge=3, le=1000, description="... and it has at least this many of them")
     tracker: TrackerParams = TrackerParams()
 
 
@@ -257,11 +262,14 @@ class PerceptionPipeline:
         located[: cam_radii.shape[0]] = True  # a camera circle places the obstacle; an arc only bounds it
         partial = np.zeros(radii.shape[0], dtype=bool)
         if cam is not None:
-            whole, owner = self._whole_clusters(cam, cam_centres)
+            whole, owner, labels = self._whole_clusters(cam, cam_centres)
             # only a whole cluster (one circle) cut by the view's edge is a partial view of one
             # obstacle; the pieces of a split cluster (a wall, which nearly always runs out of the
             # picture) keep their position-only update, or their tracks would only ever grow
-            cut = self._cut_clusters(cam, edge, owner, cam_centres) & whole
+            cut = self._cut_clusters(edge, labels, owner, cam_centres) & whole
+            if edge is not None:
+                cut &= ~self._place_pieces(t, cam[~edge], labels[~edge], owner, cut, cam_centres, cam_radii)
+                centres[: cam_radii.shape[0]], radii[: cam_radii.shape[0]] = cam_centres, cam_radii
             partial[: cam_radii.shape[0]] = cut
             observe_velocity[: cam_radii.shape[0]] = whole & ~cut
             hints[: cam_radii.shape[0]] = _share_within(hints[: cam_radii.shape[0]], owner)
@@ -332,17 +340,54 @@ class PerceptionPipeline:
         centres, radii = self.fit_circles(points, **kw)
         return np.asarray(centres, dtype=float).reshape(-1, 2), np.asarray(radii, dtype=float).reshape(-1)
 
-    def _whole_clusters(self, points: FloatArray, centres: FloatArray) -> tuple[BoolArray, NDArray[np.intp]]:
+    def _whole_clusters(
+        self, points: FloatArray, centres: FloatArray
+    ) -> tuple[BoolArray, NDArray[np.intp], NDArray[np.int64]]:
         """(K,) True for circles that are a whole cluster of the points, False for the pieces of a
         cluster that fit_circles split (a wall, an L): where a piece's centre falls along the
         structure depends on the split, not on any motion, so it gives no velocity. Also (K,)
-        the cluster of each circle."""
+        the cluster of each circle and (N,) the cluster of each point."""
+        labels = cluster_labels(points, self.params.cluster_distance) if points.shape[0] else np.zeros(0, np.int64)
         if centres.shape[0] == 0 or points.shape[0] == 0:
-            return np.zeros(centres.shape[0], dtype=bool), np.zeros(centres.shape[0], dtype=np.intp)
-        labels = cluster_labels(points, self.params.cluster_distance)
+            return np.zeros(centres.shape[0], dtype=bool), np.zeros(centres.shape[0], dtype=np.intp), labels
         d2 = ((points[None, :, :] - centres[:, None, :]) ** 2).sum(axis=-1)
         owner = np.asarray(labels[np.argmin(d2, axis=1)], dtype=np.intp)
-        return np.bincount(owner, minlength=int(labels.max()) + 1)[owner] == 1, owner
+        return np.bincount(owner, minlength=int(labels.max()) + 1)[owner] == 1, owner, labels
+
+    def _place_pieces(
+        self, t: float, points: FloatArray, labels: NDArray[np.int64], owner: NDArray[np.intp], cut: BoolArray,
+        centres: FloatArray, radii: FloatArray,
+    ) -> BoolArray:
+        """Pieces (circles of clusters cut by the view's edge) of moving tracks, placed: the track's
+        radius is known, so the piece's points inside the image (on the obstacle's surface; those on
+        the image's border are where the view ends) place its centre (`fit_known_radius`), where the
+        piece's own circle only bounds it. Such a piece becomes a whole detection at the track's
+        radius (centres, radii changed in place), velocity observed too (as position-only updates,
+        1 of 10 moving_crossing runs collided, docs/results.md); a moving track seen only in pieces
+        would otherwise coast at its velocity's error (0.03 m/s put a crosser 0.2 m off in 7 s).
+        points, labels: the camera points off the border and their clusters. (K,) True for the
+        pieces placed."""
+        placed = np.zeros(radii.shape[0], dtype=bool)
+        if not cut.any():
+            return placed
+        track_c, track_r = self.tracker.moving_tracks(t)
+        if track_r.shape[0] == 0:
+            return placed
+        p, tp = self.params, self.tracker.params
+        for i in np.flatnonzero(cut):
+            pts = points[labels == owner[i]]
+            if pts.shape[0] < p.piece_fit_min_points:
+                continue
+            gap = np.abs(np.hypot(pts[:, None, 0] - track_c[None, :, 0], pts[:, None, 1] - track_c[None, :, 1])
+                         - track_r[None, :]).mean(axis=0)
+            j = int(np.argmin(gap))
+            if gap[j] > tp.cover_tolerance:
+                continue
+            c, rms = fit_known_radius(pts, track_c[j], float(track_r[j]))
+            if rms <= p.piece_fit_tolerance and float(np.hypot(*(c - track_c[j]))) <= tp.gate:
+                centres[i], radii[i], placed[i] = c, track_r[j], True
+        self.stats["pieces_placed"] += int(placed.sum())
+        return placed
 
     def _edge_of(self, points: ArrayLike | None, edge: ArrayLike | None) -> BoolArray | None:
         """camera_edge aligned with the finite camera points `_points` keeps (None: unknown)."""
@@ -360,13 +405,12 @@ class PerceptionPipeline:
         return np.asarray(e[np.isfinite(arr).all(axis=1)], dtype=bool)
 
     def _cut_clusters(
-        self, points: FloatArray, edge: BoolArray | None, owner: NDArray[np.intp], centres: FloatArray
+        self, edge: BoolArray | None, labels: NDArray[np.int64], owner: NDArray[np.intp], centres: FloatArray
     ) -> BoolArray:
         """(K,) True for circles of a cluster with a point at the edge of the camera's view."""
         out = np.zeros(centres.shape[0], dtype=bool)
-        if edge is None or centres.shape[0] == 0 or points.shape[0] == 0 or not edge.any():
+        if edge is None or centres.shape[0] == 0 or labels.shape[0] == 0 or not edge.any():
             return out
-        labels = cluster_labels(points, self.params.cluster_distance)
         cut_label = np.zeros(int(labels.max()) + 1, dtype=bool)
         cut_label[labels[edge]] = True
         out = cut_label[owner]

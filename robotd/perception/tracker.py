@@ -97,6 +97,12 @@ class TrackerParams(BaseModel):
         0.25, ge=0, le=5, description="a detection smaller than its track by more than velocity_size_jump that lies "
         "within the track's circle grown by this is a partial view of it (see partial) [m]",
     )
+    velocity_error: float = Field(
+        0.08, ge=0, le=10, description="assumed error of a moving track's velocity [m/s]: a track reported moving at "
+        "its filtered velocity that no whole detection placed for tau seconds (seen only in pieces or not at all, "
+        "predicted at that velocity) is reported with its radius grown by min(velocity_error * tau, drift_margin_max)",
+    )
+    drift_margin_max: float = Field(0.4, ge=0, le=5, description="cap of that growth [m]")
     max_tracks: int = Field(256, ge=1, le=4096, description="tracks kept at most (the least recently seen go first)")
     hint_max_age: float = Field(
         1.0, gt=0, le=10, description="a velocity hint (e.g. an ultrasonic range rate) is reported this long [s]"
@@ -165,6 +171,7 @@ class ObstacleTracker:
         self._hint = np.full((n, 2), np.nan)
         self._hint_t = np.full(n, -np.inf)
         self._located_t = np.full(n, -np.inf)
+        self._fixed_t = np.full(n, -np.inf)  # a whole detection last corrected the position (not a piece)
         self._moving = np.zeros(n, dtype=bool)
         self._significant_run = np.zeros(n, dtype=np.int64)
         self._observed = np.zeros(n, dtype=bool)
@@ -371,6 +378,7 @@ class ObstacleTracker:
         self._hits[idx] += 1
         self._misses[idx] = 0
         self._last_seen[idx] = t
+        self._fixed_t[idx] = t
         self._confirmed[idx] |= self._hits[idx] >= self.params.confirm_hits
 
     def _inside(self, idx: np.ndarray, z: FloatArray, zr: FloatArray) -> BoolArray:
@@ -458,6 +466,7 @@ class ObstacleTracker:
         self._hint = np.concatenate([self._hint, np.where(has[:, None], hint, np.nan)])
         self._hint_t = np.concatenate([self._hint_t, np.where(has, t, -np.inf)])
         self._located_t = np.concatenate([self._located_t, np.where(loc, t, -np.inf)])
+        self._fixed_t = np.concatenate([self._fixed_t, np.full(n, t)])
         self._moving = np.concatenate([self._moving, np.zeros(n, dtype=bool)])
         self._significant_run = np.concatenate([self._significant_run, np.zeros(n, dtype=np.int64)])
         self._observed = np.concatenate([self._observed, np.zeros(n, dtype=bool)])
@@ -471,12 +480,16 @@ class ObstacleTracker:
 
     def _keep(self, idx: np.ndarray) -> None:
         for name in ("_id", "_pos", "_vel", "_cov", "_radius", "_hits", "_misses", "_last_seen", "_confirmed",
-                     "_hint", "_hint_t", "_located_t", "_moving", "_significant_run", "_observed", "_verdict", "_verdict_t"):
+                     "_hint", "_hint_t", "_located_t", "_fixed_t", "_moving", "_significant_run", "_observed", "_verdict", "_verdict_t"):
             setattr(self, name, getattr(self, name)[idx])
 
     # ---------------------------------------------------------------- output
     def reported_velocity(self) -> FloatArray:
         """(T,) velocities as reported [m/s]: 0 unless significant, clamped to max_speed."""
+        return self._reported()[0]
+
+    def _reported(self) -> tuple[FloatArray, BoolArray]:
+        """The reported velocities (T, 2) [m/s] and (T,) True where one is the filter's (not a hint)."""
         pr = self.params
         speed = np.hypot(self._vel[:, 0], self._vel[:, 1])
         now = -np.inf if self._t is None else self._t
@@ -489,7 +502,7 @@ class ObstacleTracker:
             h = self._hint[use_hint]
             hs = np.hypot(h[:, 0], h[:, 1])
             out[use_hint] = h * np.minimum(1.0, pr.max_speed / np.where(hs > 0, hs, 1.0))[:, None]
-        return out
+        return out, np.asarray(significant, dtype=bool)
 
     def obstacles(self) -> ObstacleSet:
         """The confirmed tracks as circles at the last update's time: centre [m], radius + the
@@ -497,9 +510,18 @@ class ObstacleTracker:
         keep = self._confirmed
         if not keep.any():
             return ObstacleSet.empty()
-        return ObstacleSet.circles(
-            self._pos[keep].copy(), self._radius[keep] + self.safety_margin, self.reported_velocity()[keep]
-        )
+        velocity, filtered = self._reported()
+        radius = self._radius + self.safety_margin + self._drift_margin(filtered)
+        return ObstacleSet.circles(self._pos[keep].copy(), radius[keep], velocity[keep])
+
+    def _drift_margin(self, filtered: BoolArray) -> FloatArray:
+        """(T,) how far [m] a track predicted at its filtered velocity (`filtered`) may have drifted from
+        the obstacle since a whole detection last placed it; 0 for the rest (static, or moving at a hint,
+        which is measured anew whenever it is reported)."""
+        pr = self.params
+        now = -np.inf if self._t is None else self._t
+        unobserved = np.where(filtered, np.maximum(now - self._fixed_t, 0.0), 0.0)
+        return np.minimum(pr.velocity_error * unobserved, pr.drift_margin_max)
 
     @property
     def tracks(self) -> list[Track]:
@@ -529,6 +551,15 @@ class ObstacleTracker:
 
     def _still(self) -> BoolArray:
         return np.asarray(self._confirmed & ~np.any(self.reported_velocity() != 0.0, axis=1), dtype=bool)
+
+    def moving_tracks(self, t: float) -> tuple[FloatArray, FloatArray]:
+        """Confirmed tracks reported moving at their filtered velocity: centres (L, 2) [m] predicted to
+        time t [s], world frame, and radii (L,) [m] (no margin)."""
+        if self._t is None or len(self) == 0:
+            return np.zeros((0, 2)), np.zeros(0)
+        keep = self._confirmed & self._reported()[1]
+        dt = max(t - self._t, 0.0) if np.isfinite(t) else 0.0
+        return self._pos[keep] + self._vel[keep] * dt, self._radius[keep].copy()
 
     def located_tracks(self, max_age: float) -> tuple[FloatArray, FloatArray]:
         """Confirmed tracks reported static whose place a locating detection (a camera cluster,

@@ -23,7 +23,10 @@ at most v_esc / 2 and shrinks as d falls; the constraint, not ξ, is what keeps 
 v_esc (table 1: 1.5 m/s) is clamped to the wheel-speed limit.
 
 Non-finite input or an infeasible / unsolved QP means: brake at the wheel deceleration limit along
-the current arc, and say why.
+the current arc, and say why. Except where a moving obstacle makes the QP infeasible (it closes in
+faster than the limits let the robot get away, so braking would only wait for it): then the command
+within the wheel, acceleration and speed limits whose worst barrier constraint is least violated,
+searched on a grid of the reachable wheel speeds (status "evading").
 """
 
 from __future__ import annotations
@@ -44,6 +47,7 @@ from .obstacles import FloatArray, ObstacleSet, pseudo_distance_and_gradient
 from .params import SafetyFilterParams
 
 _FEASIBILITY_TOL = 1e-5
+_EVASION_GRID = 17  # wheel speeds per wheel searched for the least-violating command
 
 
 def sigmoid_scaling(d: float, d0: float, a: float, v_max: float) -> float:
@@ -68,7 +72,8 @@ def brake(u_prev: ArrayLike, wheel_accel: float, dt: float) -> FloatArray:
 @dataclass
 class SafetyResult:
     """u: wheel speeds [m/s] to command; status: "passed" (QP solved, command unchanged within
-    tolerance), "modified", "braking"; reason: why it braked; xi: eq 15's value; h: min D."""
+    tolerance), "modified", "evading" (infeasible for a moving obstacle: the least-violating
+    command), "braking"; reason: why it braked or evaded; xi: eq 15's value; h: min D."""
 
     u: FloatArray
     status: str
@@ -138,7 +143,7 @@ class SafetyFilter:
         lo[2], hi[2] = robot.v_min if v_min is None else min(robot.v_min, v_min), robot.v_max
 
         h_min, xi, target = math.inf, 0.0, u_ref.copy()
-        n_active = 0
+        n_active, moving = 0, False
         if len(obstacles):
             pts = body_points(pose, self.offsets)  # (B, 2)
             d, g = pseudo_distance_and_gradient(pts, obstacles)  # (B, K), (B, K, 2)
@@ -172,6 +177,7 @@ class SafetyFilter:
                 rows = np.where(valid[:, None], rows * scale[:, None], 0.0)
                 rhs = np.where(valid, rhs * scale, -np.inf)
             n_active = len(flat)
+            moving = bool(np.any(obstacles.velocity[k] != 0.0))
             A[3 : 3 + n_active] = rows
             lo[3 : 3 + n_active] = rhs
             # escape push (eq 15) at the point nearest an obstacle, along ∇H
@@ -188,6 +194,13 @@ class SafetyFilter:
         res = self._solver.solve(raise_error=False)
         status = res.info.status_val
         if status not in (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE):
+            if moving and status in (osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE,
+                                     osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE):
+                u_evade = _least_violating(A[: 3 + n_active], lo[: 3 + n_active], hi[: 3 + n_active], target)
+                if u_evade is not None:
+                    return SafetyResult(u_evade, "evading", "QP infeasible: a moving obstacle closes in faster than "
+                                        "the limits allow, least-violating command", xi, h_min,
+                                        (time.perf_counter() - t0) * 1e3, n_active)
             return self._brake(u_prev, f"QP {res.info.status}", h_min, t0, xi)
         u = np.asarray(res.x, dtype=float)
         au = A @ u
@@ -200,3 +213,19 @@ class SafetyFilter:
     def _brake(self, u_prev: FloatArray, reason: str, h: float, t0: float, xi: float = 0.0) -> SafetyResult:
         u = brake(u_prev, self.robot.wheel_accel_max, self.period)
         return SafetyResult(u, "braking", reason, xi, h, (time.perf_counter() - t0) * 1e3, 0)
+
+
+def _least_violating(A: FloatArray, lo: FloatArray, hi: FloatArray, target: FloatArray) -> FloatArray | None:
+    """Wheel speeds within the box of rows 0 and 1 and the speed bounds of row 2 that maximise the
+    smallest margin A_i u - lo_i of the barrier rows (3 on, unit-norm rows, so margins in one unit);
+    of equals, the one nearest target. None when the speed bounds leave no grid point."""
+    left, right = np.meshgrid(np.linspace(lo[0], hi[0], _EVASION_GRID), np.linspace(lo[1], hi[1], _EVASION_GRID))
+    u = np.column_stack([left.ravel(), right.ravel()])
+    v = u @ A[2]
+    tol = _FEASIBILITY_TOL * (1.0 + abs(hi[2]) + abs(lo[2]))
+    u = u[(v >= lo[2] - tol) & (v <= hi[2] + tol)]
+    if u.shape[0] == 0 or A.shape[0] <= 3:
+        return None
+    margin = (u @ A[3:].T - lo[3:]).min(axis=1)
+    best = np.flatnonzero(margin >= margin.max() - 1e-9)
+    return np.asarray(u[best[np.argmin(np.sum((u[best] - target) ** 2, axis=1))]], dtype=float)

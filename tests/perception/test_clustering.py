@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from robotd.perception.clustering import ArcFitParams, cluster_labels, fit_arc_circle, fit_circles
+from robotd.perception.clustering import ArcFitParams, cluster_labels, fit_arc_circle, fit_circles, fit_known_radius
 
 
 def ring(centre, r, n=40, a0=0.0, a1=2 * math.pi, noise=0.0, seed=0):
@@ -154,3 +154,16 @@ def test_a_round_obstacle_a_bit_larger_than_max_radius_keeps_its_arc_fit():
         assert len(radii) == 1
         assert np.linalg.norm(c[0] - centre) < 0.12, r  # the visible half's enclosing circle: 0.29 m off
         assert abs(radii[0] - r) < 0.1, r
+
+
+def test_a_known_radius_places_a_circle_from_a_short_arc():
+    # 40 degrees of a 0.8 m circle, started 0.3 m off: the fixed radius places the centre, where a
+    # free fit of so short an arc is loose
+    arc = ring((2.0, 1.0), 0.8, n=12, a0=math.radians(160), a1=math.radians(200))
+    centre, rms = fit_known_radius(arc, [2.2, 1.2], 0.8)
+    assert centre == pytest.approx([2.0, 1.0], abs=1e-6) and rms < 1e-6
+    noisy = ring((2.0, 1.0), 0.8, n=12, a0=math.radians(160), a1=math.radians(200), noise=0.01)
+    centre, rms = fit_known_radius(noisy, [2.2, 1.2], 0.8)
+    assert abs(centre[0] - 2.0) < 0.03 and rms < 0.02  # along the arc's bisector: well placed
+    bad, rms = fit_known_radius(arc[:2], [2.2, 1.2], 0.8)
+    assert np.isnan(bad).all() and rms == math.inf

@@ -372,8 +372,44 @@ def test_a_crosser_cut_by_the_image_edge_keeps_its_size_place_and_velocity() -> 
         out = pp.update(k * DT, [0.0, 0.0, 0.0], NONE, sliver, camera_visible=fan(view, 0.0),
                         camera_viewpoint=view, camera_edge=np.ones(len(sliver), dtype=bool))
     big = int(np.argmax(out.semi_axes[:, 0]))
-    assert out.semi_axes[big, 0] == pytest.approx(0.8, abs=0.1)
+    size = max(t.radius for t in pp.tracker.tracks if t.confirmed)
+    assert size == pytest.approx(0.8, abs=0.1)
+    # reported grown by how far it may have drifted since the last whole view, 1 s before
+    drift = pp.tracker.params.velocity_error * 1.0
+    assert out.semi_axes[big, 0] == pytest.approx(size + drift + pp.tracker.safety_margin, abs=0.01)
     assert np.hypot(*(out.center[big] - (before + v * 1.0))) < 0.15  # coasting on, not pulled to the sliver
     assert np.hypot(*(out.center[big] - sliver.mean(axis=0))) > 0.5
     assert out.velocity[big] == pytest.approx(v, abs=0.1)
     assert pp.stats["camera_cut_circles"] >= 10
+
+
+@pytest.mark.parametrize("placing", [True, False])
+def test_a_moving_track_seen_only_in_pieces_is_placed_by_their_points(placing: bool) -> None:
+    # a 0.8 m crosser seen whole while it approaches, then only in pieces cut by the image's edge
+    # while it veers (0.25 m/s sideways, which the tracker cannot know): a piece's own circle
+    # only bounds the obstacle, but the track's radius is known, so the piece's contacts inside
+    # the image place it (the contacts on the image's border are where the view ends, not the
+    # obstacle's surface). Without that (piece_fit_min_points out of reach) it coasts off.
+    pp = pipeline(tracker=TrackerParams(keep_moving=True), **({} if placing else {"piece_fit_min_points": 1000}))
+    view = (0.25, 0.0)
+    c = np.array([3.0, 2.0])
+    for k in range(30):
+        c = c + np.array([0.0, -0.4]) * DT
+        pp.update(k * DT, [0.0, 0.0, 0.0], NONE, near_side(tuple(c), 0.8, view),
+                  camera_visible=fan(view, 0.0), camera_viewpoint=view)
+    for k in range(30, 50):
+        c = c + np.array([0.25, -0.4]) * DT
+        arc = near_side(tuple(c), 0.8, view)[:12]
+        border = arc[-1] + np.column_stack([np.linspace(0.1, 0.3, 3), np.zeros(3)])  # along the image's edge
+        points = np.vstack([arc, border])
+        edge = np.r_[np.zeros(len(arc), dtype=bool), np.ones(len(border), dtype=bool)]
+        out = pp.update(k * DT, [0.0, 0.0, 0.0], NONE, points, camera_visible=fan(view, 0.0),
+                        camera_viewpoint=view, camera_edge=edge)
+    big = int(np.argmax(out.semi_axes[:, 0]))
+    error = float(np.hypot(*(out.center[big] - c)))
+    if placing:
+        assert pp.stats["pieces_placed"] >= 15
+        assert error < 0.15  # the whole views' radius bias remains
+    else:
+        assert pp.stats["pieces_placed"] == 0
+        assert error > 0.3

@@ -229,12 +229,45 @@ def test_a_piece_cut_by_the_view_edge_neither_shrinks_nor_drags_a_track() -> Non
         piece = true + np.array([-0.45, -0.55])  # inside the true disc, towards the robot
         out = tr.update(k * DT, [piece], [0.1], everywhere, partial=[True])
     assert len(out) == 1
-    assert float(out.semi_axes[0, 0]) == pytest.approx(0.8, abs=0.05)  # not shrunk to the piece
+    assert tr.tracks[0].radius == pytest.approx(0.8, abs=0.05)  # not shrunk to the piece
+    # reported grown by how far it may have drifted in the 2 s since its last whole detection
+    assert float(out.semi_axes[0, 0]) == pytest.approx(tr.tracks[0].radius + tr.params.velocity_error * 2.0)
     true = np.array([12.0, 18.0]) + v * 49 * DT
     assert np.hypot(*(out.center[0] - true)) < 0.15  # coasting at its velocity, not pulled to the piece
     assert out.velocity[0] == pytest.approx(v, abs=0.06)  # still reported moving
     assert np.hypot(*(centre - out.center[0])) > 0.4
     assert tr.stats["partial_detections"] == 20
+
+
+def test_a_moving_track_not_placed_is_reported_grown_by_its_possible_drift() -> None:
+    # predicted at its filtered velocity, whose error nothing corrects while no whole detection
+    # places it: the reported circle grows by velocity_error per second unplaced, up to the cap;
+    # a static track, and one whose velocity is an echo's range rate (measured anew), do not grow
+    p = TrackerParams(velocity_error=0.1, drift_margin_max=0.25)
+    tr = ObstacleTracker(p)
+    v = np.array([0.3, 0.0])
+    for k in range(20):
+        tr.update(k * DT, [[0.0, 5.0], np.array([0.0, 0.0]) + v * k * DT], [0.3, 0.5], everywhere)
+    radii = {round(t.centre[1]): t.radius for t in tr.tracks}
+    grown = []
+    for k in range(20, 50):  # out of view: coasting
+        out = tr.update(k * DT, np.zeros((0, 2)), np.zeros(0), nowhere)
+        moving = int(np.argmax(np.hypot(out.velocity[:, 0], out.velocity[:, 1])))
+        grown.append(float(out.semi_axes[moving, 0]) - radii[0])
+        assert float(out.semi_axes[1 - moving, 0]) == pytest.approx(radii[5])  # the static one
+    assert grown == pytest.approx([min(0.1 * (k + 1) * DT, 0.25) for k in range(30)], abs=1e-9)  # capped at 0.25
+    # placed again by a whole detection: no margin
+    out = tr.update(5.0, [[0.0, 5.0], v * 5.0], [0.3, 0.5], everywhere)
+    assert sorted(out.semi_axes[:, 0]) == pytest.approx(sorted(t.radius for t in tr.tracks))
+
+    hinted = ObstacleTracker(p)
+    for k in range(10):  # position-only detections with a range-rate hint: moving at the hint
+        out = hinted.update(k * DT, [[2.0, 0.0]], [0.2], nowhere, observe_velocity=[False],
+                            velocity_hint=[[-0.4, 0.0]])
+    assert out.velocity[0] == pytest.approx([-0.4, 0.0])
+    for k in range(10, 15):
+        out = hinted.update(k * DT, np.zeros((0, 2)), np.zeros(0), nowhere)
+    assert float(out.semi_axes[0, 0]) == pytest.approx(hinted.tracks[0].radius)
 
 
 def test_a_track_seen_moving_stays_moving_until_its_speed_drops() -> None:

@@ -83,11 +83,28 @@ def test_non_finite_input_brakes_and_says_why(bad):
     assert r.u == pytest.approx(brake([0.3, 0.3], ROBOT.wheel_accel_max, PERIOD))
 
 
-def test_infeasible_qp_brakes():
-    # deep inside an obstacle and closing in fast: no wheel speeds within the acceleration limit satisfy the constraint
-    obs = ObstacleSet.circles([[0.9, 0.0]], 0.3, velocity=[[-3.0, 0.0]]).inflated(ROBOT.inflation)
-    res = make_filter().filter([0, 0, 0], [0.5, 0.5], [0.5, 0.5], obs)
+def test_infeasible_qp_for_static_obstacles_brakes():
+    # too fast for the deceleration limit to keep the barrier: brake along the arc
+    obs = ObstacleSet.circles([[0.95, 0.0]], 0.3).inflated(ROBOT.inflation)
+    res = make_filter().filter([0, 0, 0], [0.5, 0.5], [0.45, 0.45], obs)
     assert res.status == "braking" and res.reason.startswith("QP")
+    assert res.u == pytest.approx(brake([0.45, 0.45], ROBOT.wheel_accel_max, PERIOD))
+
+
+def test_a_moving_obstacle_closing_in_faster_than_the_limits_allow_is_evaded_not_waited_for():
+    # a standing robot, an obstacle coming up from behind faster than the acceleration limit lets
+    # the robot get away: no command keeps the barrier, and braking would stand and wait to be
+    # hit; the least-violating command within the limits drives away from it
+    obs = ObstacleSet.circles([[-0.75, 0.0]], 0.3, velocity=[[0.5, 0.0]]).inflated(ROBOT.inflation)
+    f = make_filter()
+    res = f.filter([0, 0, 0], [0.0, 0.0], [0.0, 0.0], obs)
+    assert res.status == "evading" and "moving obstacle" in res.reason
+    v, w = wheels_to_twist(res.u, ROBOT.half_track)
+    a_dt = ROBOT.wheel_accel_max * PERIOD
+    assert v == pytest.approx(a_dt, abs=1e-9) and w == pytest.approx(0.0, abs=1e-9)  # away at the limit
+    # the same obstacle standing still: standing is feasible, nothing to evade
+    still = ObstacleSet.circles([[-0.75, 0.0]], 0.3).inflated(ROBOT.inflation)
+    assert f.filter([0, 0, 0], [0.0, 0.0], [0.0, 0.0], still).status in ("passed", "modified")
 
 
 state = st.tuples(
