@@ -23,7 +23,11 @@ would report it standing while it drives on). And a velocity that was significan
 detection observing it is reported for up to `velocity_hold` seconds while the track is seen only
 in pieces or not at all (it is predicted at that velocity meanwhile, so the planner is told the
 motion the tracker itself assumes); a whole position-only detection judges it again by the
-grown uncertainty, as above.
+grown uncertainty, as above. A held velocity is refuted when whole position-only camera detections keep
+placing the track where it was (`refute_after`): a wall's pieces that re-place a static obstacle's
+track every cycle cancel its prediction, so the track stands while it is reported moving; after
+`refute_after` seconds in which the placed track advanced less than `refute_fraction` of the way
+its velocity predicts, the velocity is dropped (counted in `stats["velocities_refuted"]`).
 
 Partial detections (`partial`: a camera cluster cut by the edge of the image) are pieces of an
 obstacle whose centre and radius are not the obstacle's: they keep the track alive and move it
@@ -103,6 +107,14 @@ class TrackerParams(BaseModel):
         "predicted at that velocity) is reported with its radius grown by min(velocity_error * tau, drift_margin_max)",
     )
     drift_margin_max: float = Field(0.4, ge=0, le=5, description="cap of that growth [m]")
+    refute_after: float = Field(
+        2.0, gt=0, le=60, description="a track reported moving that whole position-only camera detections (a split "
+        "cluster's pieces) placed for this long is judged by how far they moved it [s]",
+    )
+    refute_fraction: float = Field(
+        0.5, ge=0, le=1, description="a track so judged that advanced less than this fraction of the distance its "
+        "velocity predicts is reported static again (the velocity was false)",
+    )
     max_tracks: int = Field(256, ge=1, le=4096, description="tracks kept at most (the least recently seen go first)")
     hint_max_age: float = Field(
         1.0, gt=0, le=10, description="a velocity hint (e.g. an ultrasonic range rate) is reported this long [s]"
@@ -177,6 +189,8 @@ class ObstacleTracker:
         self._observed = np.zeros(n, dtype=bool)
         self._verdict = np.zeros(n, dtype=bool)  # significant at the last detection that observed the velocity
         self._verdict_t = np.full(n, -np.inf)
+        self._anchor = np.full((n, 2), np.nan)  # where position-only placements of a held track began
+        self._anchor_t = np.full(n, np.nan)
 
     def reset(self) -> None:
         """Forget every track (e.g. after the robot was relocalised)."""
@@ -253,6 +267,8 @@ class ObstacleTracker:
             self._verdict_t[self._observed] = t
             placed = rows[~obs_vel[dets] & ~part[dets]]  # a whole detection placed it without its velocity
             self._verdict[placed] &= significant[placed]
+            self._anchor[self._observed] = np.nan
+            self._refute(rows[~obs_vel[dets] & ~part[dets] & loc[dets]], t)
             h = hint[dets]
             has = np.isfinite(h).all(axis=1)
             self._hint[rows[has]] = h[has]
@@ -410,6 +426,36 @@ class ObstacleTracker:
         self._confirmed[idx] |= self._hits[idx] >= self.params.confirm_hits
         self.stats["partial_detections"] += int(idx.size)
 
+    def _refute(self, placed: np.ndarray, t: float) -> None:
+        """Tracks `placed` by whole position-only camera detections at time t [s]: a track reported moving at
+        its filtered velocity that these placements held still (it advanced less than refute_fraction
+        of what its velocity predicts over refute_after seconds) is reported static again."""
+        pr = self.params
+        held = self._reported()[1][placed]
+        self._anchor[placed[~held]] = np.nan
+        idx = placed[held]
+        if idx.size == 0:
+            return
+        fresh = ~np.isfinite(self._anchor_t[idx])
+        self._anchor[idx[fresh]] = self._pos[idx[fresh]]
+        self._anchor_t[idx[fresh]] = t
+        idx = idx[~fresh & (t - self._anchor_t[idx] >= pr.refute_after)]
+        if idx.size == 0:
+            return
+        v = self._vel[idx]
+        speed = np.hypot(v[:, 0], v[:, 1])
+        advanced = np.einsum("ij,ij->i", self._pos[idx] - self._anchor[idx], v) / np.maximum(speed, 1e-9)
+        still = advanced < pr.refute_fraction * speed * (t - self._anchor_t[idx])
+        gone = idx[still]
+        self._vel[gone] = 0.0
+        self._cov[gone, 0, 1] = self._cov[gone, 1, 0] = 0.0
+        self._cov[gone, 1, 1] = pr.initial_speed_sigma**2
+        self._moving[gone] = self._verdict[gone] = False
+        self._significant_run[gone] = 0
+        self.stats["velocities_refuted"] += int(gone.size)
+        self._anchor[idx] = self._pos[idx]  # the next window starts here
+        self._anchor_t[idx] = t
+
     def _update_moving(self) -> None:
         """A track seen moving (a significant velocity in keep_moving_after cycles in a row whose
         detections observed it) stays moving while its filtered speed is at least static_speed:
@@ -472,6 +518,8 @@ class ObstacleTracker:
         self._observed = np.concatenate([self._observed, np.zeros(n, dtype=bool)])
         self._verdict = np.concatenate([self._verdict, np.zeros(n, dtype=bool)])
         self._verdict_t = np.concatenate([self._verdict_t, np.full(n, -np.inf)])
+        self._anchor = np.concatenate([self._anchor, np.full((n, 2), np.nan)])
+        self._anchor_t = np.concatenate([self._anchor_t, np.full(n, np.nan)])
         self.stats["spawned"] += n
         if len(self) > pr.max_tracks:
             self.stats["track_overflow"] += len(self) - pr.max_tracks
@@ -480,7 +528,7 @@ class ObstacleTracker:
 
     def _keep(self, idx: np.ndarray) -> None:
         for name in ("_id", "_pos", "_vel", "_cov", "_radius", "_hits", "_misses", "_last_seen", "_confirmed",
-                     "_hint", "_hint_t", "_located_t", "_fixed_t", "_moving", "_significant_run", "_observed", "_verdict", "_verdict_t"):
+                     "_hint", "_hint_t", "_located_t", "_fixed_t", "_moving", "_significant_run", "_observed", "_verdict", "_verdict_t", "_anchor", "_anchor_t"):
             setattr(self, name, getattr(self, name)[idx])
 
     # ---------------------------------------------------------------- output

@@ -339,6 +339,35 @@ def test_a_passing_false_velocity_is_not_kept() -> None:
     assert run(25)[1] > 0.3
 
 
+@pytest.mark.parametrize("truly_moving", [False, True])
+def test_a_held_velocity_that_camera_placements_hold_still_is_refuted(truly_moving: bool) -> None:
+    # a velocity held by keep_moving (here a false one: the track read as moving for 25 cycles),
+    # then whole camera detections that give no velocity (a split cluster's pieces) place the track
+    # every cycle: where they hold it still the velocity is dropped after refute_after; where they
+    # advance it as predicted it stays; with refutation off (fraction 0) the false one stays
+    def run(refute_fraction: float) -> tuple[np.ndarray, int]:
+        tr = ObstacleTracker(TrackerParams(keep_moving=True, keep_moving_after=10, refute_fraction=refute_fraction))
+        for k in range(20):
+            tr.update(k * DT, [[3.0, 0.0]], [0.5], everywhere)
+        for k in range(20, 45):
+            tr.update(k * DT, [[3.0, 0.06 * (k - 19)]], [0.5], everywhere)
+        vy = float(tr.obstacles().velocity[0][1])
+        assert vy > 0.3
+        y = 0.06 * 25
+        for k in range(45, 45 + 40):  # 4 s of placements
+            if truly_moving:
+                y += vy * DT
+            out = tr.update(k * DT, [[3.0, y]], [0.5], everywhere, observe_velocity=[False], located=[True])
+        return np.asarray(out.velocity[0]), tr.stats["velocities_refuted"]
+
+    velocity, refuted = run(0.5)
+    if truly_moving:
+        assert velocity[1] > 0.3 and refuted == 0
+    else:
+        assert np.all(velocity == 0.0) and refuted == 1
+        assert run(0.0)[0][1] > 0.3
+
+
 def test_a_much_smaller_detection_inside_a_track_is_a_partial_view() -> None:
     # a 0.8 m obstacle, then a fit of only its visible half (0.55 m, centre 0.3 m towards the
     # viewer) on alternate cycles: the track neither shrinks nor jumps nor picks up a velocity
