@@ -187,6 +187,14 @@ def _arc_circle(points: FloatArray, viewpoint: FloatArray, max_radius: float, ar
     return (c, cover) if cover <= arc.radius_slack * max_radius else None
 
 
+def is_round(points: ArrayLike, viewpoint: ArrayLike, max_radius: float, arc: ArcFitParams = DEFAULT_ARC_FIT) -> bool:
+    """True when a cluster of (N, 2) points [m] is a clean arc bulging towards viewpoint (2,) [m]:
+    the near side of a round obstacle of radius up to arc.radius_slack * max_radius [m], not a
+    wall, a corner or a box's face (the free arc fit of fit_circles; the wedge model fits flat faces too)."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    return _arc_circle(p, np.asarray(viewpoint, dtype=np.float64).reshape(2), max_radius, arc) is not None
+
+
 def _wedge_circle(points: FloatArray, viewpoint: FloatArray, max_radius: float, arc: ArcFitParams) -> tuple[FloatArray, float] | None:
     """The circle inscribed in the cluster's viewing wedge that best explains its ranges.
 

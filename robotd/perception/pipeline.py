@@ -42,7 +42,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from robotd.description import UltrasonicMount
 from robotd.planning.obstacles import ObstacleSet
 
-from .clustering import cluster_labels, fit_known_radius
+from .clustering import cluster_labels, fit_known_radius, is_round
 from .clustering import fit_circles as default_fit_circles
 from .tracker import ObstacleTracker, TrackerParams
 from .ultrasonic import (
@@ -55,6 +55,7 @@ from .ultrasonic import (
     centres_in_cones,
     explaining_circles,
 )
+from .wall_map import WallMap, WallMapParams
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -144,6 +145,7 @@ class PerceptionParams(BaseModel):
     )
     piece_fit_min_points: int = Field(5, ge=3, le=1000, description="... and it has at least this many of them")
     tracker: TrackerParams = TrackerParams()
+    walls: WallMapParams = WallMapParams()
 
 
 @dataclass
@@ -181,6 +183,7 @@ class PerceptionPipeline:
         self.params = params or PerceptionParams()
         self.array = UltrasonicArray.from_configs(list(sensors))
         self.tracker = ObstacleTracker(self.params.tracker, safety_margin=self.params.safety_margin)
+        self.walls = WallMap(self.params.walls, safety_margin=self.params.safety_margin)
         self.fit_circles: CircleFitter = fit_circles or default_fit_circles
         self.stats: Counter[str] = Counter()
         self.last: PerceptionFrame | None = None
@@ -192,6 +195,7 @@ class PerceptionPipeline:
 
     def reset(self) -> None:
         self.tracker.reset()
+        self.walls.reset()
         self.last = None
 
     def update(
@@ -241,11 +245,15 @@ class PerceptionPipeline:
         # as the cone (docs/perception.md); an approaching echo (a range rate) keeps its arc
         rates = self._range_rates(t, ranges, pose_arr)
         ids, still_c, still_r = self.tracker.still_tracks()
-        which = explaining_circles(self.array, np.where(np.isfinite(rates), np.nan, ranges), pose_arr, still_c, still_r,
+        wall_c, wall_r = self._walls_near(pose_arr)
+        which = explaining_circles(self.array, np.where(np.isfinite(rates), np.nan, ranges), pose_arr,
+                                   np.concatenate([still_c, wall_c]), np.concatenate([still_r, wall_r]),
                                    p.camera_explains_tolerance, p.free_space_margin)
-        by_tracks = which >= 0
+        by_tracks = (which >= 0) & (which < ids.shape[0])
+        by_walls = which >= ids.shape[0]
         self.stats["arcs_explained_by_tracks"] += int((by_tracks & ~dropped).sum())
-        dropped |= by_tracks
+        self.stats["arcs_explained_by_walls"] += int((by_walls & ~dropped).sum())
+        dropped |= by_tracks | by_walls
         refreshed = ids[which[by_tracks]]
         us_points = us_points[~dropped[us_sensor]]
         us_centres, us_radii, us_circle_sensor = arc_circles(self.array, ranges, pose_arr, p.ultrasonic_max_circle_radius)
@@ -261,6 +269,7 @@ class PerceptionPipeline:
         located = np.zeros(radii.shape[0], dtype=bool)
         located[: cam_radii.shape[0]] = True  # a camera circle places the obstacle; an arc only bounds it
         partial = np.zeros(radii.shape[0], dtype=bool)
+        wall = np.zeros(radii.shape[0], dtype=bool)  # camera circles of what the wall map keeps
         if cam is not None:
             whole, owner, labels = self._whole_clusters(cam, cam_centres)
             # only a whole cluster (one circle) cut by the view's edge is a partial view of one
@@ -273,8 +282,18 @@ class PerceptionPipeline:
             partial[: cam_radii.shape[0]] = cut
             observe_velocity[: cam_radii.shape[0]] = whole & ~cut
             hints[: cam_radii.shape[0]] = _share_within(hints[: cam_radii.shape[0]], owner)
+            if p.walls.enabled:
+                mapped = self._structure(t, cam, labels, owner, whole, cut, camera_viewpoint, cam_centres, cam_radii) & ~np.isfinite(
+                    hints[: cam_radii.shape[0]]).all(axis=1)  # an approaching echo: it moves
+                wall[: cam_radii.shape[0]] = mapped
+                # where a structure's circle falls depends on the view, not on any motion
+                observe_velocity[: cam_radii.shape[0]] &= ~mapped
+                self.walls.update(cam[np.isin(labels, owner[mapped])], camera_visible)
         visible = self._visibility(ranges, pose_arr, camera_visible if cam is not None else None)
-        obstacles = self.tracker.update(t, centres, radii, visible, observe_velocity, hints, located, partial, refreshed)
+        obstacles = self.tracker.update(t, centres, radii, visible, observe_velocity, hints, located, partial, refreshed,
+                                        mapped=wall)
+        if p.walls.enabled:
+            obstacles = ObstacleSet.concat([obstacles, self.walls.obstacles()])
         self._cross_check(ranges, pose_arr, cam)
         self._record(t, ranges, us_points, dropped, cam, centres, radii, observe_velocity, obstacles, start, notes)
         if self.last is not None:
@@ -340,6 +359,16 @@ class PerceptionPipeline:
         centres, radii = self.fit_circles(points, **kw)
         return np.asarray(centres, dtype=float).reshape(-1, 2), np.asarray(radii, dtype=float).reshape(-1)
 
+    def _walls_near(self, pose: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """The wall map's occupied cells within the ultrasonic sensors' reach of the robot, as circles
+        (centres (C, 2) [m], radii (C,) [m]: a cell's half diagonal) that can explain an echo."""
+        if not self.params.walls.enabled or len(self.walls) == 0 or len(self.array) == 0:
+            return np.zeros((0, 2)), np.zeros(0)
+        cells = self.walls.occupied_cells()
+        reach = float(np.max(self.array.max_range)) + 0.5
+        cells = cells[np.hypot(cells[:, 0] - pose[0], cells[:, 1] - pose[1]) <= reach]
+        return cells, np.full(cells.shape[0], self.params.walls.resolution / math.sqrt(2.0))
+
     def _whole_clusters(
         self, points: FloatArray, centres: FloatArray
     ) -> tuple[BoolArray, NDArray[np.intp], NDArray[np.int64]]:
@@ -353,6 +382,39 @@ class PerceptionPipeline:
         d2 = ((points[None, :, :] - centres[:, None, :]) ** 2).sum(axis=-1)
         owner = np.asarray(labels[np.argmin(d2, axis=1)], dtype=np.intp)
         return np.bincount(owner, minlength=int(labels.max()) + 1)[owner] == 1, owner, labels
+
+    def _structure(
+        self, t: float, points: FloatArray, labels: NDArray[np.int64], owner: NDArray[np.intp], whole: BoolArray,
+        cut: BoolArray, viewpoint: ArrayLike | None, centres: FloatArray, radii: FloatArray,
+    ) -> BoolArray:
+        """(K,) True for the camera circles whose cluster is static structure for the wall map: split
+        by fit_circles (a wall, a shelf row), or whole and touching the mapped structure (a door's jamb,
+        a wall's end, a corner: `WallMapParams.touch_fraction` of its points in or next to occupied
+        cells, or `absorb_cells` occupied cells inside its circle (centres (K, 2), radii (K,) [m])),
+        unless it is a moving obstacle's (a round near side, `is_round`, or a piece cut by the image's
+        edge, whose points lie on a moving track's circle: mean distance within cover_tolerance).
+        Whole clusters in the open stay the tracker's: a box crossing the field is not round either."""
+        wp = self.params.walls
+        out = np.zeros(owner.shape[0], dtype=bool)
+        vp = None if viewpoint is None else np.asarray(viewpoint, dtype=float).reshape(-1)
+        vp = vp if vp is not None and vp.size == 2 and np.isfinite(vp).all() else None
+        track_c, track_r = self.tracker.moving_tracks(t)
+        for k in np.unique(owner):
+            rows = owner == k
+            if not whole[rows].all():
+                out[rows] = True
+                continue
+            pts = points[labels == k]
+            if (self.walls.on_walls(pts).mean() < wp.touch_fraction
+                    and not (self.walls.cells_within(centres[rows], radii[rows]) >= wp.absorb_cells).any()):
+                continue
+            if track_r.shape[0] and (cut[rows].any() or (vp is not None and is_round(pts, vp, self.params.max_circle_radius))):
+                gap = np.abs(np.hypot(pts[:, None, 0] - track_c[None, :, 0], pts[:, None, 1] - track_c[None, :, 1])
+                             - track_r[None, :]).mean(axis=0)
+                if gap.min() <= self.tracker.params.cover_tolerance:
+                    continue
+            out[rows] = True
+        return out
 
     def _place_pieces(
         self, t: float, points: FloatArray, labels: NDArray[np.int64], owner: NDArray[np.intp], cut: BoolArray,

@@ -189,6 +189,7 @@ class ObstacleTracker:
         self._observed = np.zeros(n, dtype=bool)
         self._verdict = np.zeros(n, dtype=bool)  # significant at the last detection that observed the velocity
         self._verdict_t = np.full(n, -np.inf)
+        self._mapped = np.zeros(n, dtype=bool)  # a map keeps it (update(mapped=...)): reported only while moving
         self._anchor = np.full((n, 2), np.nan)  # where position-only placements of a held track began
         self._anchor_t = np.full(n, np.nan)
 
@@ -212,6 +213,7 @@ class ObstacleTracker:
         located: ArrayLike | None = None,
         partial: ArrayLike | None = None,
         refreshed: ArrayLike | None = None,
+        mapped: ArrayLike | None = None,
     ) -> ObstacleSet:
         """Advance to time t [s] with this cycle's detections and return `obstacles()`.
 
@@ -230,7 +232,10 @@ class ObstacleTracker:
         measurement re-observed this cycle without placing them (an ultrasonic echo at the range
         the track explains): they count as seen, nothing else changes. Bad rows (non-finite,
         negative radius) are dropped and counted in `stats`; a bad or
-        backwards time is counted and treated as no elapsed time.
+        backwards time is counted and treated as no elapsed time. mapped (K,) bool, default all
+        False: a map of static structure (robotd.perception.wall_map) keeps what the detection saw,
+        so its track, unless it is reported moving at its filtered velocity, is left out of `obstacles()` (a located
+        detection sets or clears the flag; others leave it).
         """
         if not np.isfinite(t):
             self.stats["bad_time"] += 1
@@ -247,7 +252,8 @@ class ObstacleTracker:
         hint = self._hints(velocity_hint, k)
         loc = self._located(located, k)
         part = self._located(partial, k)
-        c, r, obs_vel, hint, loc, part = self._clean(centres, radii, observe_velocity, hint, loc, part)
+        mapd = self._located(mapped, k)
+        c, r, obs_vel, hint, loc, part, mapd = self._clean(centres, radii, observe_velocity, hint, loc, part, mapd)
         self.stats["cycles"] += 1
         self.stats["detections"] += len(r)
 
@@ -274,6 +280,7 @@ class ObstacleTracker:
             self._hint[rows[has]] = h[has]
             self._hint_t[rows[has]] = t
             self._located_t[rows[loc[dets]]] = t
+            self._mapped[rows[loc[dets]]] = mapd[dets[loc[dets]]]
         unmatched = np.flatnonzero(~matched)
         if unmatched.size and visible is not None:
             seen = np.asarray(visible(self._pos[unmatched]), dtype=bool).reshape(-1)
@@ -287,7 +294,7 @@ class ObstacleTracker:
             self.stats["refreshed"] += int(again.sum())
         self._forget(t)
         new = track_for_det < 0
-        self._spawn(c[new], r[new], t, hint[new], loc[new])
+        self._spawn(c[new], r[new], t, hint[new], loc[new], mapd[new])
         self._update_moving()
         return self.obstacles()
 
@@ -317,8 +324,8 @@ class ObstacleTracker:
 
     def _clean(
         self, centres: ArrayLike, radii: ArrayLike, observe_velocity: ArrayLike | None, hint: FloatArray,
-        loc: BoolArray, part: BoolArray,
-    ) -> tuple[FloatArray, FloatArray, BoolArray, FloatArray, BoolArray, BoolArray]:
+        loc: BoolArray, part: BoolArray, mapd: BoolArray,
+    ) -> tuple[FloatArray, FloatArray, BoolArray, FloatArray, BoolArray, BoolArray, BoolArray]:
         try:
             c = np.asarray(centres, dtype=float).reshape(-1, 2)
             r = np.asarray(radii, dtype=float).reshape(-1)
@@ -328,16 +335,16 @@ class ObstacleTracker:
                 else np.asarray(observe_velocity, dtype=bool).reshape(-1)
             )
             if (c.shape[0] != r.shape[0] or ov.shape[0] != r.shape[0] or hint.shape[0] != r.shape[0]
-                    or loc.shape[0] != r.shape[0] or part.shape[0] != r.shape[0]):
+                    or loc.shape[0] != r.shape[0] or part.shape[0] != r.shape[0] or mapd.shape[0] != r.shape[0]):
                 raise ValueError("detection arrays disagree in length")
         except (TypeError, ValueError):
             self.stats["bad_detections"] += 1
             none = np.zeros(0, dtype=bool)
-            return np.zeros((0, 2)), np.zeros(0), none, np.zeros((0, 2)), none, none
+            return np.zeros((0, 2)), np.zeros(0), none, np.zeros((0, 2)), none, none, none
         good = np.isfinite(c).all(axis=1) & np.isfinite(r) & (r >= 0)
         if not good.all():
             self.stats["dropped_detections"] += int((~good).sum())
-        return c[good], r[good], ov[good], hint[good], loc[good], part[good]
+        return c[good], r[good], ov[good], hint[good], loc[good], part[good], mapd[good]
 
     def _predict(self, dt: float) -> None:
         if dt == 0.0 or len(self) == 0:
@@ -489,7 +496,7 @@ class ObstacleTracker:
             self.stats["dropped_tentative"] += int((drop & ~self._confirmed).sum())
             self._keep(np.flatnonzero(~drop))
 
-    def _spawn(self, c: FloatArray, r: FloatArray, t: float, hint: FloatArray, loc: BoolArray) -> None:
+    def _spawn(self, c: FloatArray, r: FloatArray, t: float, hint: FloatArray, loc: BoolArray, mapd: BoolArray) -> None:
         n = c.shape[0]
         if n == 0:
             return
@@ -518,6 +525,7 @@ class ObstacleTracker:
         self._observed = np.concatenate([self._observed, np.zeros(n, dtype=bool)])
         self._verdict = np.concatenate([self._verdict, np.zeros(n, dtype=bool)])
         self._verdict_t = np.concatenate([self._verdict_t, np.full(n, -np.inf)])
+        self._mapped = np.concatenate([self._mapped, mapd])
         self._anchor = np.concatenate([self._anchor, np.full((n, 2), np.nan)])
         self._anchor_t = np.concatenate([self._anchor_t, np.full(n, np.nan)])
         self.stats["spawned"] += n
@@ -528,7 +536,7 @@ class ObstacleTracker:
 
     def _keep(self, idx: np.ndarray) -> None:
         for name in ("_id", "_pos", "_vel", "_cov", "_radius", "_hits", "_misses", "_last_seen", "_confirmed",
-                     "_hint", "_hint_t", "_located_t", "_fixed_t", "_moving", "_significant_run", "_observed", "_verdict", "_verdict_t", "_anchor", "_anchor_t"):
+                     "_hint", "_hint_t", "_located_t", "_fixed_t", "_moving", "_significant_run", "_observed", "_verdict", "_verdict_t", "_mapped", "_anchor", "_anchor_t"):
             setattr(self, name, getattr(self, name)[idx])
 
     # ---------------------------------------------------------------- output
@@ -554,11 +562,13 @@ class ObstacleTracker:
 
     def obstacles(self) -> ObstacleSet:
         """The confirmed tracks as circles at the last update's time: centre [m], radius + the
-        safety margin [m], reported velocity [m/s]."""
-        keep = self._confirmed
+        safety margin [m], reported velocity [m/s]; a mapped track (update(mapped=...)) only while
+        it is reported moving at its filtered velocity (a range-rate hint on mapped structure is a
+        corner's echo, not motion)."""
+        velocity, filtered = self._reported()
+        keep = self._confirmed & ~(self._mapped & ~filtered)
         if not keep.any():
             return ObstacleSet.empty()
-        velocity, filtered = self._reported()
         radius = self._radius + self.safety_margin + self._drift_margin(filtered)
         return ObstacleSet.circles(self._pos[keep].copy(), radius[keep], velocity[keep])
 

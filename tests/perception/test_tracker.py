@@ -407,3 +407,18 @@ def test_a_crosser_at_the_significance_threshold_is_reported_moving():
     # and moving_crossing seed 3 (sensors) drove into one reported standing
     assert _reported_moving_fraction(0.25) >= 0.9
     assert _reported_moving_fraction(0.0) == 0.0  # a static disc under the same noise stays static
+
+
+def test_a_mapped_track_is_reported_only_while_it_moves() -> None:
+    # what a map of static structure keeps (mapped) is not reported twice: a mapped static track is
+    # left out; a mapped detection that moves is reported as soon as its velocity is significant
+    tr = ObstacleTracker()
+    for k in range(10):
+        out = tr.update(k * DT, [[3.0, 0.0], [5.0, 0.0]], [0.4, 0.4], everywhere, located=[True, True],
+                        mapped=[True, False])
+    assert len(out) == 1 and out.center[0] == pytest.approx([5.0, 0.0])
+    assert len(tr.still_tracks()[0]) == 2  # both still explain echoes
+    for k in range(10, 40):
+        out = tr.update(k * DT, [[3.0, 0.4 * (k - 9) * DT]], [0.4], everywhere, located=[True], mapped=[True])
+    moving = np.flatnonzero(np.any(out.velocity != 0.0, axis=1))
+    assert moving.size == 1 and out.velocity[moving[0]][1] == pytest.approx(0.4, abs=0.1)
