@@ -393,12 +393,15 @@ class PerceptionPipeline:
         cells, or `absorb_cells` occupied cells inside its circle (centres (K, 2), radii (K,) [m])),
         unless it is a moving obstacle's (a round near side, `is_round`, or a piece cut by the image's
         edge, whose points lie on a moving track's circle: mean distance within cover_tolerance).
-        Whole clusters in the open stay the tracker's: a box crossing the field is not round either."""
+        Whole clusters in the open stay the tracker's (a box crossing the field is not round either)
+        until their track has stood still since it was first seen for `settle_time` (a desk, a
+        cabinet) and they are not round."""
         wp = self.params.walls
         out = np.zeros(owner.shape[0], dtype=bool)
         vp = None if viewpoint is None else np.asarray(viewpoint, dtype=float).reshape(-1)
         vp = vp if vp is not None and vp.size == 2 and np.isfinite(vp).all() else None
         track_c, track_r = self.tracker.moving_tracks(t)
+        settled_c = self.tracker.settled_tracks(wp.settle_time)
         for k in np.unique(owner):
             rows = owner == k
             if not whole[rows].all():
@@ -407,7 +410,11 @@ class PerceptionPipeline:
             pts = points[labels == k]
             if (self.walls.on_walls(pts).mean() < wp.touch_fraction
                     and not (self.walls.cells_within(centres[rows], radii[rows]) >= wp.absorb_cells).any()):
-                continue
+                settled = settled_c.shape[0] > 0 and bool((np.hypot(
+                    centres[rows][:, None, 0] - settled_c[None, :, 0], centres[rows][:, None, 1] - settled_c[None, :, 1])
+                    <= self.tracker.params.gate).any())
+                if not settled or vp is None or is_round(pts, vp, self.params.max_circle_radius):
+                    continue
             if track_r.shape[0] and (cut[rows].any() or (vp is not None and is_round(pts, vp, self.params.max_circle_radius))):
                 gap = np.abs(np.hypot(pts[:, None, 0] - track_c[None, :, 0], pts[:, None, 1] - track_c[None, :, 1])
                              - track_r[None, :]).mean(axis=0)

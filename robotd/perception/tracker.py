@@ -189,6 +189,8 @@ class ObstacleTracker:
         self._observed = np.zeros(n, dtype=bool)
         self._verdict = np.zeros(n, dtype=bool)  # significant at the last detection that observed the velocity
         self._verdict_t = np.full(n, -np.inf)
+        self._born = np.zeros(n)  # spawn time [s]
+        self._ever_moved = np.zeros(n, dtype=bool)  # ever reported moving at its filtered velocity
         self._mapped = np.zeros(n, dtype=bool)  # a map keeps it (update(mapped=...)): reported only while moving
         self._anchor = np.full((n, 2), np.nan)  # where position-only placements of a held track began
         self._anchor_t = np.full(n, np.nan)
@@ -296,6 +298,7 @@ class ObstacleTracker:
         new = track_for_det < 0
         self._spawn(c[new], r[new], t, hint[new], loc[new], mapd[new])
         self._update_moving()
+        self._ever_moved |= self._reported()[1]
         return self.obstacles()
 
     def _located(self, located: ArrayLike | None, k: int) -> BoolArray:
@@ -525,6 +528,8 @@ class ObstacleTracker:
         self._observed = np.concatenate([self._observed, np.zeros(n, dtype=bool)])
         self._verdict = np.concatenate([self._verdict, np.zeros(n, dtype=bool)])
         self._verdict_t = np.concatenate([self._verdict_t, np.full(n, -np.inf)])
+        self._born = np.concatenate([self._born, np.full(n, t)])
+        self._ever_moved = np.concatenate([self._ever_moved, np.zeros(n, dtype=bool)])
         self._mapped = np.concatenate([self._mapped, mapd])
         self._anchor = np.concatenate([self._anchor, np.full((n, 2), np.nan)])
         self._anchor_t = np.concatenate([self._anchor_t, np.full(n, np.nan)])
@@ -536,7 +541,7 @@ class ObstacleTracker:
 
     def _keep(self, idx: np.ndarray) -> None:
         for name in ("_id", "_pos", "_vel", "_cov", "_radius", "_hits", "_misses", "_last_seen", "_confirmed",
-                     "_hint", "_hint_t", "_located_t", "_fixed_t", "_moving", "_significant_run", "_observed", "_verdict", "_verdict_t", "_mapped", "_anchor", "_anchor_t"):
+                     "_hint", "_hint_t", "_located_t", "_fixed_t", "_moving", "_significant_run", "_observed", "_verdict", "_verdict_t", "_born", "_ever_moved", "_mapped", "_anchor", "_anchor_t"):
             setattr(self, name, getattr(self, name)[idx])
 
     # ---------------------------------------------------------------- output
@@ -609,6 +614,15 @@ class ObstacleTracker:
 
     def _still(self) -> BoolArray:
         return np.asarray(self._confirmed & ~np.any(self.reported_velocity() != 0.0, axis=1), dtype=bool)
+
+    def settled_tracks(self, min_age: float) -> FloatArray:
+        """(L, 2) centres [m] of the confirmed tracks that were never reported moving at their filtered
+        velocity and were first seen at least min_age [s] before the last update (a desk, not a
+        crosser: a crosser in view is reported moving within a second)."""
+        if self._t is None or len(self) == 0:
+            return np.zeros((0, 2))
+        keep = self._confirmed & ~self._ever_moved & (self._t - self._born >= min_age)
+        return self._pos[keep].copy()
 
     def moving_tracks(self, t: float) -> tuple[FloatArray, FloatArray]:
         """Confirmed tracks reported moving at their filtered velocity: centres (L, 2) [m] predicted to

@@ -50,6 +50,10 @@ class WallMapParams(BaseModel):
     absorb_cells: int = Field(
         3, ge=1, le=1000, description="... or whose circle holds this many occupied cells",
     )
+    settle_time: float = Field(
+        3.0, gt=0, le=600, description="a whole camera cluster in the open that is not round goes to the wall map once "
+        "its track has been reported static, never moving, this long since it was first seen [s] (a desk)",
+    )
     resolution: float = Field(0.1, ge=0.02, le=1.0, description="cell size [m]")
     hit: float = Field(0.7, gt=0, le=10, description="log-odds added to a cell holding a contact this cycle")
     miss: float = Field(0.4, ge=0, le=10, description="log-odds taken from a cell the camera saw free this cycle")
