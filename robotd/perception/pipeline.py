@@ -18,8 +18,12 @@ One `PerceptionPipeline.update()` per control cycle (pure computation, no I/O):
    Circles fitted to arcs, and the pieces of a camera cluster that had to be split (a wall, an
    L), update their track's position but not its velocity: an arc slides along a wall with the
    robot, and where a piece of a split cluster falls depends on the split, not on any motion.
-4. The tracker's confirmed tracks come out as `ObstacleSet` circles with the safety margin added
-   (by the tracker) and velocities where they are significant.
+4. Camera clusters of static structure (walls, what touches them, a settled desk: `_structure`)
+   also go to the `WallMap` (`robotd.perception.wall_map`), a persistent grid carved by the floor
+   the camera sees free; their tracks are then reported only while they move.
+5. The tracker's confirmed tracks come out as `ObstacleSet` circles with the safety margin added
+   (by the tracker) and velocities where they are significant, followed by the wall map's thin
+   rectangles (margin added too).
 
 Frames and units: the robot pose and every point are in the world (map/odom) frame of REP-105,
 metres and radians; times in seconds on any monotonic clock.
