@@ -25,7 +25,7 @@ from numpy.typing import ArrayLike
 from robotd.description import RobotParams
 
 from .kinematics import body_points, rollout
-from .obstacles import FloatArray, ObstacleSet, min_pseudo_distance, pseudo_distance
+from .obstacles import FloatArray, ObstacleSet, min_pseudo_distance
 from .params import DWAParams
 
 
@@ -191,14 +191,14 @@ def _stopped_hit_time(stopped: FloatArray, offsets: FloatArray, obstacles: Obsta
         return np.full(len(stopped), np.inf)
     times = np.arange(dwa.horizon, dwa.stop_horizon + 1e-9, 0.5)
     pts = body_points(stopped, offsets)  # (C, B, 2)
-    h = pseudo_distance(pts[:, None], obstacles.subset(moving), times[None, :, None]).min(axis=(-1, -2))
+    h = min_pseudo_distance(pts[:, None], obstacles.subset(moving), times[None, :, None]).min(axis=-1)
     first = _first_hit(h, floor)
     return np.where(first < len(times), times[np.minimum(first, len(times) - 1)], np.inf)
 
 
 def _body_h(poses: FloatArray, offsets: FloatArray, obstacles: ObstacleSet, times: FloatArray) -> FloatArray:
     """(C, T) minimum pseudo distance of the body circles at each rollout pose and time."""
-    return pseudo_distance(body_points(poses, offsets), obstacles, times[None, :, None]).min(axis=(-1, -2))
+    return min_pseudo_distance(body_points(poses, offsets), obstacles, times[None, :, None]).min(axis=-1)
 
 
 def _first_hit(h: FloatArray, floor: float) -> np.ndarray:

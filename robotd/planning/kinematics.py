@@ -73,21 +73,32 @@ def rollout(pose: ArrayLike, controls: ArrayLike, dt: float, steps: int, hold: i
     if u.ndim == 2:
         u = u[:, None, :]
     c, s, _ = u.shape
-    hold = max(1, steps // s) if hold is None else hold
-    idx = np.minimum(np.arange(steps) // hold, s - 1)
-    v = u[:, idx, 0]  # (C, steps)
-    om = u[:, idx, 1]
-    # heading at the start of each step, then exact chords: closed form without a Python loop
     th0 = float(pose[2])
-    th_start = th0 + np.concatenate([np.zeros((c, 1)), np.cumsum(om * dt, axis=1)[:, :-1]], axis=1)
-    dth = om * dt
-    a, b = _chord_factors(dth)
-    sdist = v * dt
+    if s == 1:  # one held command per row: the turn and the chord are the same every step
+        dth = u[:, :, 1] * dt  # (C, 1)
+        a, b = _chord_factors(dth)
+        th_start = th0 + dth * np.arange(steps)
+        sa, sb = u[:, :, 0] * dt * a, u[:, :, 0] * dt * b
+    else:
+        hold = max(1, steps // s) if hold is None else hold
+        idx = np.minimum(np.arange(steps) // hold, s - 1)
+        dth = u[:, idx, 1] * dt  # (C, steps)
+        # heading at the start of each step, then exact chords: closed form without a Python loop
+        th_start = np.empty_like(dth)
+        th_start[:, 0] = th0
+        np.cumsum(dth[:, :-1], axis=1, out=th_start[:, 1:])
+        th_start[:, 1:] += th0
+        a, b = _chord_factors(dth)
+        sdist = u[:, idx, 0] * dt
+        sa, sb = sdist * a, sdist * b
     cos, sin = np.cos(th_start), np.sin(th_start)
-    x = pose[0] + np.cumsum(sdist * (a * cos - b * sin), axis=1)
-    y = pose[1] + np.cumsum(sdist * (a * sin + b * cos), axis=1)
-    th = wrap_angle(th_start + dth)
-    return np.stack([x, y, th], axis=-1)
+    out = np.empty((c, steps, 3))
+    np.cumsum(sa * cos - sb * sin, axis=1, out=out[..., 0])
+    np.cumsum(sa * sin + sb * cos, axis=1, out=out[..., 1])
+    out[..., 0] += pose[0]
+    out[..., 1] += pose[1]
+    out[..., 2] = wrap_angle(th_start + dth)
+    return out
 
 
 def _chord_factors(dth: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -104,9 +115,12 @@ def body_points(poses: ArrayLike, offsets: ArrayLike) -> FloatArray:
     """Centres of the body's covering circles: poses (..., 3), offsets (B,) along x -> (..., B, 2)."""
     p = np.asarray(poses, dtype=float)
     o = np.asarray(offsets, dtype=float)
-    cos = np.cos(p[..., 2])[..., None]
-    sin = np.sin(p[..., 2])[..., None]
-    return np.stack([p[..., 0, None] + o * cos, p[..., 1, None] + o * sin], axis=-1)
+    out = np.empty((*p.shape[:-1], o.shape[0], 2))
+    np.multiply(np.cos(p[..., 2])[..., None], o, out=out[..., 0])
+    np.multiply(np.sin(p[..., 2])[..., None], o, out=out[..., 1])
+    out[..., 0] += p[..., 0, None]
+    out[..., 1] += p[..., 1, None]
+    return out
 
 
 def wrap_angle(a: ArrayLike) -> FloatArray:

@@ -196,21 +196,24 @@ def _superquadric_offset_scale(h: FloatArray, e: FloatArray, margin: float, samp
 
 def _local_ratios(points: FloatArray, obs: ObstacleSet, times: FloatArray | None):
     """Points in each obstacle's frame divided by the semi-axes: (..., K) each, plus cos/sin of yaw."""
-    c = obs.center
+    cx, cy = obs.center[:, 0], obs.center[:, 1]
     if times is not None and (obs.moving or np.broadcast_shapes(times.shape, points.shape[:-1]) != points.shape[:-1]):
-        # points (..., 2), times broadcast to points[..., 0] -> centres (..., K, 2)
-        c = c + obs.velocity * times[..., None, None]
-    rel = points[..., None, :] - c
+        # times broadcast to points[..., 0] -> centres (..., K)
+        tk = times[..., None]
+        cx, cy = cx + obs.velocity[:, 0] * tk, cy + obs.velocity[:, 1] * tk
+    # each coordinate on its own: (..., K) arrays, no (..., K, 2) temporary
+    rx = points[..., 0, None] - cx
+    ry = points[..., 1, None] - cy
     if not obs.rotated:
         cos, sin = np.ones(len(obs)), np.zeros(len(obs))
-        xl, yl = rel[..., 0], rel[..., 1]
+        xl, yl = rx, ry
     else:
         cos, sin = np.cos(obs.yaw), np.sin(obs.yaw)
-        xl = cos * rel[..., 0] + sin * rel[..., 1]
-        yl = -sin * rel[..., 0] + cos * rel[..., 1]
-    # clipped in place (the quotients are fresh arrays): the values of np.clip, no temporaries
-    u = xl / obs.semi_axes[:, 0]
-    w = yl / obs.semi_axes[:, 1]
+        xl = cos * rx + sin * ry
+        yl = cos * ry - sin * rx
+    # divided and clipped in place (xl, yl are fresh arrays): the values of np.clip, no temporaries
+    u = np.divide(xl, obs.semi_axes[:, 0], out=xl)
+    w = np.divide(yl, obs.semi_axes[:, 1], out=yl)
     for r in (u, w):
         np.maximum(r, -_RATIO_CLIP, out=r)
         np.minimum(r, _RATIO_CLIP, out=r)
@@ -295,7 +298,12 @@ def min_pseudo_distance(points: ArrayLike, obs: ObstacleSet, times: ArrayLike | 
     p = np.asarray(points, dtype=float)
     if len(obs) == 0:
         return np.full(p.shape[:-1], np.inf)
-    return pseudo_distance(p, obs, times).min(axis=-1)
+    t = None if times is None else np.asarray(times, dtype=float)
+    iq, ig, sq, sg = obs.by_kind
+    if len(ig) == 0 or len(iq) == 0:
+        return _pseudo_distance(p, obs, t, len(ig) == 0).min(axis=-1)
+    # the minimum of each kind's minimum: no interleaving of the two kinds' columns
+    return np.minimum(_pseudo_distance(p, sq, t, True).min(axis=-1), _pseudo_distance(p, sg, t, False).min(axis=-1))
 
 
 def near(obs: ObstacleSet, point: ArrayLike, radius: float, horizon: float = 0.0) -> ObstacleSet:
