@@ -68,7 +68,10 @@ class WallMapParams(BaseModel):
         0.05, gt=0, le=1, description="a rectangle reaches this far beyond the cell means it covers [m] (at least half "
         "the resolution: the rectangles of neighbouring tiles then overlap)",
     )
-    max_thickness: float = Field(0.3, gt=0, le=5, description="a rectangle is at most this thick [m]")
+    max_thickness: float = Field(
+        0.2, gt=0, le=5, description="a rectangle is at most this thick [m] (more than twice pad; a thicker group "
+        "is split: a corner of two walls as one diagonal rectangle would bulge into the free side)",
+    )
     exponent: float = Field(10.0, ge=10, le=50, description="superquadric exponent of the rectangles (>= 10: pad "
                             "then keeps the covered contacts inside their rounded corners)")
     max_cells: int = Field(200_000, ge=100, le=10_000_000, description="cells kept at most (the least certain go first)")
@@ -77,6 +80,8 @@ class WallMapParams(BaseModel):
     def _pad_closes_cells(self) -> WallMapParams:
         if self.pad < 0.5 * self.resolution:
             raise ValueError(f"walls.pad ({self.pad}) must be at least half of walls.resolution ({self.resolution})")
+        if self.max_thickness <= 2.0 * self.pad:
+            raise ValueError(f"walls.max_thickness ({self.max_thickness}) must exceed twice walls.pad ({self.pad})")
         return self
 
 

@@ -18,7 +18,7 @@ import numpy as np
 from . import path as pathlib
 from .global_planner import GlobalPlan, GlobalPlanner, PlanFailure
 from .kinematics import twist_to_wheels, wheels_to_twist, wrap_angle
-from .local_planner import LocalPlanner, PathTarget
+from .local_planner import LocalPlan, LocalPlanner, PathTarget
 from .obstacles import FloatArray, ObstacleSet, near
 from .params import ControllerParams
 from .path_blocked import BlockedCheck, crosses, static_rows
@@ -71,6 +71,7 @@ class Controller:
         self.prev_twist = (0.0, 0.0)
         self._reached = False
         self._aligning = False
+        self._backing_since: float | None = None  # when backing out of a margin began [s]
 
     @property
     def global_path(self) -> FloatArray:
@@ -131,6 +132,11 @@ class Controller:
             # rollout follows a bending path as closely as standing on it does (a local minimum at
             # the tip of a wall): face the carrot one look-ahead along the path instead
             return self._finish(self._filtered(pose, diag.extra.pop("_turn"), obs.obstacles, diag), t0, "navigating", diag)
+        back = self._back_out(pose, v_c, w_c, local, obs.obstacles)
+        if back is not None:
+            diag.reason = "stalled inside an obstacle's margin: backing out"
+            u_back = twist_to_wheels(back.v, back.omega, p.robot.half_track)
+            return self._finish(self._filtered(pose, u_back, obs.obstacles, diag, back.v), t0, "navigating", diag)
         v, omega = local.v, local.omega
         if self.spec.track and not local.evasive:
             omega = self._track(pose, local.v, local.omega, w_c)
@@ -150,6 +156,27 @@ class Controller:
                 diag.reason = "no admissible command forwards: backing out of a moving obstacle's way"
                 v_floor = v
         return self._finish(self._filtered(pose, u_ref, obs.obstacles, diag, v_floor), t0, "navigating", diag)
+
+    def _back_out(self, pose: FloatArray, v_c: float, w_c: float, local: LocalPlan, obstacles: ObstacleSet) -> LocalPlan | None:
+        """The back-out of `LocalPlanner.back_out` when the robot is inside a margin (H < 0) and
+        stalled there (it chose to stand and could not turn), and then on each cycle while still
+        inside, for at most `local.back_out_time`; None otherwise."""
+        p = self.params
+        inside = self.spec.global_path and not local.evasive and local.h0 < 0.0
+        if not inside or p.local.back_out_time <= 0.0:
+            self._backing_since = None
+            return None
+        if self._backing_since is None:
+            if abs(local.v) >= _STALL_SPEED or abs(v_c) >= _STALL_SPEED:
+                return None
+            self._backing_since = self._now
+        elif self._now - self._backing_since > p.local.back_out_time:
+            self._backing_since = None
+            return None
+        back = self.local_planner.back_out(pose, v_c, w_c, obstacles)
+        if back is None:
+            self._backing_since = None
+        return back
 
     def _map_changed(self, obstacles: ObstacleSet) -> bool:
         """For a goal proven unreachable: True (and the verdict withdrawn) once the static

@@ -28,6 +28,8 @@ from .kinematics import body_points, rollout
 from .obstacles import FloatArray, ObstacleSet, min_pseudo_distance
 from .params import DWAParams
 
+_INSIDE_TOL = 1e-4  # pseudo distance D; a wall's D (exponent 10) changes ~20 per metre at its margin
+
 
 @dataclass(frozen=True)
 class Window:
@@ -143,7 +145,9 @@ def evaluate_rollouts(
         h = _body_h(poses, offsets, obstacles, times)
         if h0 is None:
             h0 = body_h0(pose, obstacles, robot)
-    floor = min(0.0, h0) - 1e-9
+    # inside a margin already: deeper by more than _INSIDE_TOL (a few µm for a wall or a disc) is a
+    # collision; less is rounding, e.g. of a rollout along a wall the robot is inside the margin of
+    floor = min(0.0, h0 - _INSIDE_TOL) - 1e-9
     first = _first_hit(h, floor)
     t_col = np.where(first < steps, times[np.minimum(first, steps - 1)], np.inf)
     # Va (eq 10), generalised to moving obstacles: a candidate whose held rollout collides is still

@@ -61,6 +61,7 @@ class LocalPlan:
     admissible: int
     refined: bool
     evasive: bool = False  # no admissible candidate: the one that collides last was chosen
+    h0: float = math.inf  # the body's minimum pseudo distance H at the pose (< 0: inside a margin)
     critics: dict[str, float] = field(default_factory=dict)  # the chosen command's weighted critic scores
 
 
@@ -170,7 +171,7 @@ class LocalPlanner:
                 ev = evaluate_rollouts(pose, candidates, local_obs, robot, dwa, h0=ev.h0)
             best = evasion(ev)
             v, w = float(candidates[best, 0]), float(candidates[best, 1])
-            return LocalPlan(v, w, -math.inf, ev.poses[best], len(grid), 0, False, evasive=True)
+            return LocalPlan(v, w, -math.inf, ev.poses[best], len(grid), 0, False, evasive=True, h0=ev.h0)
         best = int(np.argmax(scores))
         v, w, score = float(candidates[best, 0]), float(candidates[best, 1]), float(scores[best])
         traj = ev.poses[best]
@@ -181,7 +182,27 @@ class LocalPlanner:
             if refined:
                 self._warm = np.array([v, w])
                 critic_scores = self._refined_critics
-        return LocalPlan(v, w, score, traj, len(grid), int(ev.admissible[: len(grid)].sum()), refined, critics=critic_scores)
+        return LocalPlan(v, w, score, traj, len(grid), int(ev.admissible[: len(grid)].sum()), refined,
+                         critics=critic_scores, h0=ev.h0)
+
+    def back_out(self, pose: FloatArray, v_c: float, omega_c: float, obstacles: ObstacleSet) -> LocalPlan | None:
+        """For a robot inside an obstacle's margin that can neither go on nor turn (Nav2's back-up
+        recovery): of the backing-up commands of the window (down to -evade_reverse_speed) whose
+        held rollouts go deeper into no margin, the one whose rollout ends with the body's H
+        highest; of equals the one turning least, then the fastest. None when every one goes deeper."""
+        robot, dwa = self.robot, self.dwa
+        window = dynamic_window(v_c, omega_c, robot, dwa.window_time)
+        back = reverse_candidates(window, v_c, robot, dwa, self.local.evade_reverse_speed)
+        local_obs = self._local_obstacles(pose, obstacles)
+        if len(back) == 0 or len(local_obs) == 0:
+            return None
+        ev = evaluate_rollouts(pose, back, local_obs, robot, dwa, brake_check=False)
+        end = np.where(np.isfinite(ev.t_collision), -np.inf, ev.h[:, -1])
+        best = int(np.lexsort((back[:, 0], np.abs(back[:, 1]), -end))[0])
+        if not np.isfinite(end[best]):
+            return None
+        return LocalPlan(float(back[best, 0]), float(back[best, 1]), -math.inf, ev.poses[best], len(back),
+                         int(np.isfinite(end).sum()), False, evasive=True, h0=ev.h0)
 
     def _update_population(self, grid: FloatArray, scores: FloatArray, old: FloatArray | None, moved: FloatArray | None) -> None:
         """Receding MPA: marine memory between the population and its move (both scored in this

@@ -119,6 +119,11 @@ class LocalPlannerParams(_Params):
         description="when no forward command stays clear of a moving obstacle, the evasion may back up this fast "
         "[m/s], even where robot.v_min is 0 (0: never)",
     )
+    back_out_time: float = Field(
+        1.0, ge=0, le=10,
+        description="a robot stalled inside an obstacle's margin, unable to turn, backs out of it (at up to "
+        "evade_reverse_speed) for at most this long before planning forwards again [s] (0: never)",
+    )
 
 
 class SafetyFilterParams(_Params):

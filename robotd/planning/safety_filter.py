@@ -47,6 +47,7 @@ from .obstacles import FloatArray, ObstacleSet, pseudo_distance_and_gradient
 from .params import SafetyFilterParams
 
 _FEASIBILITY_TOL = 1e-5
+_DEEPEN_TOL = 1e-6  # [1/s]: the rate at which G may fall anyway (a millionth of the margin per second)
 _EVASION_GRID = 17  # wheel speeds per wheel searched for the least-violating command
 
 
@@ -166,8 +167,11 @@ class SafetyFilter:
             dgauge = g[j, k] * (f[j, k] ** (1.0 / q[k] - 1.0) / q[k])[:, None]  # ∇G (n, 2)
             rows = np.einsum("ni,nij->nj", dgauge, LM[j])
             # inside the margin already (G < 0): only forbid going deeper, so that standing still
-            # stays feasible and the robot can work its way out
-            rhs = -prm.gamma * np.maximum(gauge[j, k], 0.0) + np.einsum("ni,ni->n", dgauge, obstacles.velocity[k])
+            # stays feasible and the robot can work its way out; _DEEPEN_TOL before the rows are
+            # scaled: a point whose motion barely changes G (along a straight wall inside its
+            # margin) is not held still by the sign of a rounding error
+            rhs = (-prm.gamma * np.maximum(gauge[j, k], 0.0) - _DEEPEN_TOL
+                   + np.einsum("ni,ni->n", dgauge, obstacles.velocity[k]))
             # each row scaled to unit norm (the same half-plane), which keeps OSQP's data of one
             # size; rows that overflow belong to points far outside a steep shape: unconstrained
             with np.errstate(invalid="ignore", over="ignore"):

@@ -109,3 +109,26 @@ def test_a_corridor_seen_by_the_camera_stays_open_with_the_wall_map(walls: bool)
 def test_a_pad_that_would_leave_gaps_between_cells_is_refused() -> None:
     with pytest.raises(ValueError, match="pad"):
         WallMapParams(resolution=0.2, pad=0.05)
+    with pytest.raises(ValueError, match="max_thickness"):
+        WallMapParams(pad=0.1, max_thickness=0.2)
+
+
+@pytest.mark.parametrize("max_thickness", [None, 0.3])
+def test_a_small_corner_is_not_one_diagonal_rectangle_that_bulges_into_the_free_side(max_thickness: float | None) -> None:
+    # the cell means of a shelf's corner seen from outside: 0.2 m of each face (one 2 m tile may
+    # hold no more of it). One rectangle along the diagonal would cover the free floor beyond
+    # both faces; what the map reports stays within pad (and its rounded corners) of the contacts
+    prm = WallMapParams() if max_thickness is None else WallMapParams(max_thickness=max_thickness)
+    corner = np.array([[0.2, 0.0], [0.1, 0.0], [0.0, 0.0], [0.0, 0.1], [0.0, 0.2]])
+    centres, half, yaw = fit_rectangles(corner, 2.5 * prm.resolution, prm.max_thickness, prm.pad)
+    xs, ys = np.meshgrid(np.linspace(-0.3, 0.5, 81), np.linspace(-0.3, 0.5, 81))
+    probe = np.stack([xs.ravel(), ys.ravel()], axis=1)
+    far = np.min(np.linalg.norm(probe[:, None] - corner[None], axis=-1), axis=1) > prm.pad * np.sqrt(2) + 1e-3
+    covered = np.zeros(len(probe), bool)
+    for c, h, a in zip(centres, half, yaw, strict=True):
+        local = (probe - c) @ np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+        covered |= np.all(np.abs(local) <= h, axis=1)
+    if max_thickness is None:
+        assert not np.any(covered & far)
+    else:  # the old 0.3 m: the corner is one diagonal rectangle (so this test can fail)
+        assert len(centres) == 1 and np.any(covered & far)

@@ -261,3 +261,27 @@ def test_a_path_blocked_within_reach_slows_the_robot_while_the_re_plan_is_out(ah
     v = float(wheels_to_twist(cmd.wheel_speeds, ctl.params.robot.half_track)[0])
     assert (cmd.diagnostics.reason == "path blocked ahead: slowing until the re-plan") == slows
     assert (v < v_c - 0.05) == slows
+
+
+@pytest.mark.parametrize("back_out_time", [1.0, 0.0])
+def test_a_robot_nosed_into_a_slot_inside_its_margins_backs_out_instead_of_standing(back_out_time: float) -> None:
+    """The robot stands nosed into a slot, its circles 2 cm inside the margins of the walls ahead
+    and on both sides, the goal behind it: going on, and turning either way, would go deeper
+    (which the planner and the safety filter refuse), so without backing up it stands for good."""
+    params = ControllerParams(workspace=(-6, -3, 3, 3))
+    params = params.model_copy(update={"local": params.local.model_copy(update={"back_out_time": back_out_time})})
+    ctl = Controller(params)
+    robot = params.robot
+    front, into, t = float(np.max(robot.circle_offsets)), 0.02, 0.05
+    face = robot.inflation - into  # circle centre to wall face
+    walls = ObstacleSet.superquadrics(
+        [[front + face + t, 0.0], [0.0, face + t], [0.0, -(face + t)]],
+        [[t, face + 2 * t], [0.6, t], [0.6, t]], [[10, 10]] * 3, [0.0, 0.0, 0.0])
+    start = np.array([0.0, 0.0, 0.0])
+    assert float(min_pseudo_distance(body_points(start, robot.circle_offsets), walls.inflated(robot.inflation)).min()) < 0
+    pose, _statuses, h_min, _ = drive(ctl, start, Goal(-4.0, 0.0), walls, seconds=20.0)
+    assert h_min > 0.0  # never touched a wall
+    if back_out_time > 0:
+        assert pose[0] < -0.5  # out of the slot, on the way to the goal
+    else:  # the control: standing for good
+        assert abs(pose[0]) < 0.05 and abs(pose[1]) < 0.05
