@@ -164,3 +164,18 @@ def test_inside_the_margin_standing_still_stays_feasible_and_backing_out_is_allo
     assert wheels_to_twist(on.u, ROBOT.half_track)[0] <= 1e-5
     turn = f.filter([0, 0, 0], [-0.1, 0.1], [0.0, 0.0], obs)
     assert turn.status != "braking"
+
+
+@pytest.mark.parametrize("x", [-0.276, -0.033, 0.0, 0.19])
+def test_backing_along_walls_the_robot_is_inside_the_margins_of_is_not_held_still(x: float) -> None:
+    # a slot: two long straight walls (exponent 10) either side, the body circles inside both
+    # margins; backing straight out moves along them and goes no deeper into either (their D
+    # changes by ~1e-14: rounding), so the filter must let it through, not stop it by that sign
+    half = ROBOT.inflation - 0.02 + 0.05
+    walls = ObstacleSet.superquadrics([[0.0, half], [0.0, -half]], [[0.6, 0.05], [0.6, 0.05]], [[10, 10]] * 2, [0.0, 0.0])
+    inflated = walls.inflated(ROBOT.inflation)
+    pose = np.array([x, 1e-15, 1e-13])
+    assert pseudo_distance(body_points(pose, ROBOT.circle_offsets), inflated).min() < 0
+    res = make_filter().filter(pose, [-0.1, -0.1], [0.0, 0.0], inflated, v_min=-0.1)
+    assert res.status in ("passed", "modified")
+    assert wheels_to_twist(res.u, ROBOT.half_track)[0] == pytest.approx(-0.1, abs=1e-3)
