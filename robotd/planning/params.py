@@ -138,7 +138,11 @@ class SafetyFilterParams(_Params):
     gamma: float = Field(2.0, gt=0, description="pseudo distance may fall at most at rate gamma * D [1/s]")
     max_constraints: int = Field(12, ge=1, le=256, description="nearest (point, obstacle) pairs constrained")
     w_escape: float = Field(0.1, ge=0, description="weight of the ξ∇H escape push in the QP objective")
-    max_iter: int = Field(200, ge=10, le=100_000)
+    max_iter: int = Field(
+        2000, ge=10, le=100_000,
+        description="OSQP iterations at most (a problem whose constraints meet at the solution, a robot wedged "
+        "among margins, needs ~1000 at eps 1e-7: 0.5 ms; one that runs out brakes)",
+    )
     eps: float = Field(1e-7, gt=0)
 
 

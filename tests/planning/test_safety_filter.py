@@ -179,3 +179,21 @@ def test_backing_along_walls_the_robot_is_inside_the_margins_of_is_not_held_stil
     res = make_filter().filter(pose, [-0.1, -0.1], [0.0, 0.0], inflated, v_min=-0.1)
     assert res.status in ("passed", "modified")
     assert wheels_to_twist(res.u, ROBOT.half_track)[0] == pytest.approx(-0.1, abs=1e-3)
+
+
+@pytest.mark.parametrize("max_iter", [None, 200])
+def test_a_robot_wedged_among_margins_gets_standing_still_not_a_solver_failure(max_iter: int | None) -> None:
+    # nosed into a slot, every circle inside a margin: forwards, turning and (v_min 0) backing
+    # all go deeper, so the only feasible command is standing, where the constraints meet; ADMM
+    # needs ~1000 iterations for that vertex, and running out of them would read as a failure
+    front = float(np.max(ROBOT.circle_offsets))
+    face = ROBOT.inflation - 0.02
+    walls = ObstacleSet.superquadrics([[front + face + 0.05, 0.0], [0.0, face + 0.05], [0.0, -(face + 0.05)]],
+                                      [[0.05, face + 0.1], [0.6, 0.05], [0.6, 0.05]], [[10, 10]] * 3, [0.0, 0.0, 0.0])
+    sf = make_filter() if max_iter is None else make_filter(max_iter=max_iter)
+    statuses = {sf.filter([0.0, 0.0, 0.0], u, [0.0, 0.0], walls.inflated(ROBOT.inflation)).status
+                for u in ([0.1, 0.1], [0.05, 0.12], [0.12, 0.02], [-0.05, 0.05])}
+    if max_iter is None:
+        assert statuses == {"modified"}
+    else:  # the old default: the control, so that this test can fail
+        assert "braking" in statuses
