@@ -39,6 +39,8 @@ from .nav_episode import PERCEPTION_MODES, PLANNERS, run_episode
 from .robot_setup import A02YYUW_RATE_HZ, BenchRobot, SensorSetup, from_daemon_config
 
 DEFAULT_SCENARIOS = ("env1", "env2", "env3")
+# The only wall-clock input to the controller's decisions is the global plan's anytime budget.
+REPRODUCIBLE: dict[str, Any] = {"global_planner": {"time_budget": 1e6}}
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -60,6 +62,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="output folder (default bench-out/nav; --out: old name)")
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="parallel runs (default: the machine's cores)")
     p.add_argument("--no-trajectories", action="store_true", help="leave the trajectory rows out of runs.json")
+    p.add_argument("--reproducible", action="store_true",
+                   help="global plans stop at their evaluation budget only, not at global_planner.time_budget: "
+                   "a seed drives the same way at any load (the daemon keeps its wall-clock budget)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=main)
 
@@ -95,6 +100,7 @@ def main(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         record_trajectory=not args.no_trajectories,
         robot=robot,
+        overrides=REPRODUCIBLE if args.reproducible else None,
     )
     written = write_outputs(result, args.out)
     print((args.out / "summary.md").read_text())
