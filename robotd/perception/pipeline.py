@@ -297,6 +297,8 @@ class PerceptionPipeline:
         obstacles = self.tracker.update(t, centres, radii, visible, observe_velocity, hints, located, partial, refreshed,
                                         mapped=wall)
         if p.walls.enabled:
+            if p.tracker.mapped_is_static and self.tracker.settle_on(self.walls.on_walls):
+                obstacles = self.tracker.obstacles()
             obstacles = ObstacleSet.concat([obstacles, self.walls.obstacles()])
         self._cross_check(ranges, pose_arr, cam)
         self._record(t, ranges, us_points, dropped, cam, centres, radii, observe_velocity, obstacles, start, notes)

@@ -115,6 +115,12 @@ class TrackerParams(BaseModel):
         0.5, ge=0, le=1, description="a track so judged that advanced less than this fraction of the distance its "
         "velocity predicts is reported static again (the velocity was false)",
     )
+    mapped_is_static: bool = Field(
+        True, description="a track that a whole position-only detection of mapped structure places (update(mapped=..., "
+        "observe_velocity=False)), or whose centre lies on the mapped structure (settle_on), is static: its velocity "
+        "is dropped (a shelf's end seen first in the open slid along the shelf with the view, and its held velocity "
+        "flew a phantom off the shelf's end at 2-4 m/s)",
+    )
     max_tracks: int = Field(256, ge=1, le=4096, description="tracks kept at most (the least recently seen go first)")
     hint_max_age: float = Field(
         1.0, gt=0, le=10, description="a velocity hint (e.g. an ultrasonic range rate) is reported this long [s]"
@@ -277,6 +283,9 @@ class ObstacleTracker:
             self._verdict[placed] &= significant[placed]
             self._anchor[self._observed] = np.nan
             self._refute(rows[~obs_vel[dets] & ~part[dets] & loc[dets]], t)
+            if self.params.mapped_is_static:
+                # static structure the map keeps, placed where the view puts it: it does not move
+                self._settle(rows[mapd[dets] & ~obs_vel[dets] & ~part[dets] & loc[dets]])
             h = hint[dets]
             has = np.isfinite(h).all(axis=1)
             self._hint[rows[has]] = h[has]
@@ -457,14 +466,31 @@ class ObstacleTracker:
         advanced = np.einsum("ij,ij->i", self._pos[idx] - self._anchor[idx], v) / np.maximum(speed, 1e-9)
         still = advanced < pr.refute_fraction * speed * (t - self._anchor_t[idx])
         gone = idx[still]
-        self._vel[gone] = 0.0
-        self._cov[gone, 0, 1] = self._cov[gone, 1, 0] = 0.0
-        self._cov[gone, 1, 1] = pr.initial_speed_sigma**2
-        self._moving[gone] = self._verdict[gone] = False
-        self._significant_run[gone] = 0
+        self._settle(gone)
         self.stats["velocities_refuted"] += int(gone.size)
         self._anchor[idx] = self._pos[idx]  # the next window starts here
         self._anchor_t[idx] = t
+
+    def settle_on(self, on_structure: Callable[[FloatArray], BoolArray]) -> int:
+        """Tracks reported moving at their filtered velocity whose centre on_structure ((L, 2) [m] ->
+        (L,) bool) puts on static structure (a wall map's cells) are static; returns how many. An
+        obstacle's centre lies its radius away from any wall: a track on one is a piece of it that
+        slid along with the view. Call after update(); obstacles() then reports them static."""
+        rows = np.flatnonzero(self._confirmed & self._reported()[1])
+        if rows.size == 0:
+            return 0
+        rows = rows[np.asarray(on_structure(self._pos[rows]), dtype=bool).reshape(-1)]
+        self._settle(rows)
+        self.stats["velocities_on_structure"] += int(rows.size)
+        return int(rows.size)
+
+    def _settle(self, rows: np.ndarray) -> None:
+        """The tracks `rows` are static: velocity 0, its variance a new track's, no verdict."""
+        self._vel[rows] = 0.0
+        self._cov[rows, 0, 1] = self._cov[rows, 1, 0] = 0.0
+        self._cov[rows, 1, 1] = self.params.initial_speed_sigma**2
+        self._moving[rows] = self._verdict[rows] = False
+        self._significant_run[rows] = 0
 
     def _update_moving(self) -> None:
         """A track seen moving (a significant velocity in keep_moving_after cycles in a row whose

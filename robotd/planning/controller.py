@@ -72,6 +72,8 @@ class Controller:
         self._reached = False
         self._aligning = False
         self._backing_since: float | None = None  # when backing out of a margin began [s]
+        self._progress_at: tuple[FloatArray, float] | None = None  # where and when the robot last made progress
+        self._recovering_until = -math.inf  # a no-progress back-out runs until then [s]
 
     @property
     def global_path(self) -> FloatArray:
@@ -109,6 +111,13 @@ class Controller:
             if len(self._path) == 0:
                 return self._finish(self._brake_command(diag, "waiting for a global plan"), t0, "navigating", diag)
             target = self._path_target(pose, dist_goal)
+            if self._no_progress(pose):
+                back = self.local_planner.back_out(pose, v_c, w_c, obs.obstacles)
+                if back is not None:
+                    diag.reason = f"no progress for {p.local.progress_time:g} s: backing out"
+                    u_back = twist_to_wheels(back.v, back.omega, p.robot.half_track)
+                    return self._finish(self._filtered(pose, u_back, obs.obstacles, diag, back.v), t0, "navigating", diag)
+                self._recovering_until = -math.inf
             heading_error = self._path_heading_error(pose)
             if abs(v_c) < 0.15 and abs(heading_error) > p.align_threshold:
                 self._aligning = True
@@ -178,6 +187,25 @@ class Controller:
             self._backing_since = None
         return back
 
+    def _no_progress(self, pose: FloatArray) -> bool:
+        """Nav2's progress checker: True when the robot has stayed within `local.progress_radius`
+        of one point for `local.progress_time` while navigating (wedged where it can neither turn
+        nor go on: a rounded shelf end behind it, a bulge of the wall map ahead), and then for
+        `local.back_out_time` while it backs out; the clock starts again after that."""
+        lp = self.params.local
+        if lp.progress_time <= 0 or lp.back_out_time <= 0:
+            return False
+        if self._now < self._recovering_until:
+            return True
+        if self._progress_at is None or float(np.hypot(*(pose[:2] - self._progress_at[0]))) > lp.progress_radius:
+            self._progress_at = (pose[:2].copy(), self._now)
+            return False
+        if self._now - self._progress_at[1] < lp.progress_time:
+            return False
+        self._recovering_until = self._now + lp.back_out_time
+        self._progress_at = (pose[:2].copy(), self._recovering_until)
+        return True
+
     def _map_changed(self, obstacles: ObstacleSet) -> bool:
         """For a goal proven unreachable: True (and the verdict withdrawn) once the static
         obstacles differ from the map the proof was made on (an obstacle moved away)."""
@@ -208,6 +236,8 @@ class Controller:
         self.unreachable_reason = ""
         self._unreachable_map = None
         self._reached = False
+        self._progress_at = None
+        self._recovering_until = -math.inf
 
     def _at_goal(self, obs: Observation, pose: FloatArray, v_c: float, w_c: float, diag: Diagnostics, t0: float) -> Command:
         p = self.params

@@ -124,6 +124,14 @@ class LocalPlannerParams(_Params):
         description="a robot stalled inside an obstacle's margin, unable to turn, backs out of it (at up to "
         "evade_reverse_speed) for at most this long before planning forwards again [s] (0: never)",
     )
+    progress_radius: float = Field(
+        0.25, gt=0, le=5, description="the progress checker's radius: a robot navigating that stays within it "
+        "for progress_time has made no progress [m]",
+    )
+    progress_time: float = Field(
+        10.0, ge=0, le=600, description="after this long without progress the robot backs out for back_out_time "
+        "(the back-up recovery of Nav2), then plans forwards again [s] (0: never)",
+    )
 
 
 class SafetyFilterParams(_Params):
