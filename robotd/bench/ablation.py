@@ -19,9 +19,9 @@ from .report import table
 VARIANTS: dict[str, dict[str, Any]] = {
     "off": {"local": {"refine": False}},
     "receding": {"local": {"refine": True, "receding": True}},
-    "per step, lean, 4 iterations (default)": {"local": {"refine": True, "receding": False, "lean": True}},
     "per step, lean, 2 iterations": {"local": {"refine": True, "receding": False, "lean": True, "mpa": {"iterations": 2}}},
-    "per step, lean, 3 iterations": {"local": {"refine": True, "receding": False, "lean": True, "mpa": {"iterations": 3}}},
+    "per step, lean, 3 iterations (default)": {"local": {"refine": True, "receding": False, "lean": True}},
+    "per step, lean, 4 iterations": {"local": {"refine": True, "receding": False, "lean": True, "mpa": {"iterations": 4}}},
     "per step, reference loop": {"local": {"refine": True, "receding": False, "lean": False}},
 }
 

@@ -104,7 +104,7 @@ class LocalPlannerParams(_Params):
 
     refine: bool = True
     segments: int = Field(1, ge=1, le=3, description="commands in the refined sequence (1 = a single (v, ω))")
-    mpa: MPAParams = MPAParams(population=16, iterations=4)
+    mpa: MPAParams = MPAParams(population=16, iterations=3)
     lean: bool = Field(True, description="per-step refinement: one population evaluation per MPA iteration (False: the reference code's two)")
     receding: bool = Field(
         False,

@@ -422,3 +422,34 @@ def test_a_mapped_track_is_reported_only_while_it_moves() -> None:
         out = tr.update(k * DT, [[3.0, 0.4 * (k - 9) * DT]], [0.4], everywhere, located=[True], mapped=[True])
     moving = np.flatnonzero(np.any(out.velocity != 0.0, axis=1))
     assert moving.size == 1 and out.velocity[moving[0]][1] == pytest.approx(0.4, abs=0.1)
+
+
+@pytest.mark.parametrize("mapped_is_static", [True, False])
+def test_a_wall_piece_that_slid_with_the_view_is_static_once_the_map_holds_it(mapped_is_static: bool) -> None:
+    # a shelf's end seen first in the open: whole clusters whose centre slides along the shelf at
+    # 2 m/s as more of it comes into view give the track a velocity; then the wall map holds the
+    # shelf, whose pieces place the track without observing velocity. Without the rule (the
+    # control) the held velocity is reported on, and the track is predicted off the shelf's end.
+    params = TrackerParams(mapped_is_static=mapped_is_static)
+    tr = ObstacleTracker(params)
+    for k in range(12):
+        out = tr.update(k * DT, [[8.0 - 2.0 * k * DT, 6.5]], [0.3], everywhere, located=[True])
+    assert np.hypot(*out.velocity[0]) > 1.0  # the sliding centroid: a false velocity
+    out = tr.update(12 * DT, [[5.6, 6.5]], [0.3], everywhere, observe_velocity=[False], located=[True], mapped=[True])
+    speed = float(np.hypot(*out.velocity[0])) if len(out) else 0.0
+    assert (speed == 0.0) == mapped_is_static
+
+
+def test_a_coasting_track_on_mapped_structure_is_settled() -> None:
+    # the same false velocity, the track no longer detected (coasting along the shelf at its held
+    # velocity): settle_on with the map's cells (here the shelf's line y = 6.5) makes it static;
+    # a crosser in the open, its centre off the structure, is left moving
+    on_shelf = lambda c: np.abs(c[:, 1] - 6.5) < 0.1  # noqa: E731
+    for y, settled in ((6.5, True), (3.0, False)):
+        tr = ObstacleTracker()
+        for k in range(12):
+            tr.update(k * DT, [[8.0 - 2.0 * k * DT, y]], [0.3], everywhere, located=[True])
+        out = tr.update(12 * DT, np.zeros((0, 2)), np.zeros(0), everywhere)
+        assert np.hypot(*out.velocity[0]) > 1.0
+        assert tr.settle_on(on_shelf) == int(settled)
+        assert (float(np.hypot(*tr.obstacles().velocity[0])) == 0.0) == settled

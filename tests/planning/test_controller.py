@@ -285,3 +285,27 @@ def test_a_robot_nosed_into_a_slot_inside_its_margins_backs_out_instead_of_stand
         assert pose[0] < -0.5  # out of the slot, on the way to the goal
     else:  # the control: standing for good
         assert abs(pose[0]) < 0.05 and abs(pose[1]) < 0.05
+
+
+@pytest.mark.parametrize("progress_time", [5.0, 0.0])
+def test_a_robot_wedged_just_outside_its_margins_backs_out_when_it_makes_no_progress(progress_time: float) -> None:
+    """The slot of the test above, its walls 2 cm beyond the margins: the robot is inside none, so
+    the stall back-out does not apply, yet going on and turning either way enter a margin. Without
+    the progress checker (progress_time 0, the control) it stands for good."""
+    params = ControllerParams(workspace=(-6, -3, 3, 3))
+    params = params.model_copy(update={"local": params.local.model_copy(update={"progress_time": progress_time})})
+    ctl = Controller(params)
+    robot = params.robot
+    front, gap, t = float(np.max(robot.circle_offsets)), 0.02, 0.05
+    face = robot.inflation + gap  # circle centre to wall face
+    walls = ObstacleSet.superquadrics(
+        [[front + face + t, 0.0], [0.0, face + t], [0.0, -(face + t)]],
+        [[t, face + 2 * t], [0.6, t], [0.6, t]], [[10, 10]] * 3, [0.0, 0.0, 0.0])
+    start = np.array([0.0, 0.0, 0.0])
+    assert float(min_pseudo_distance(body_points(start, robot.circle_offsets), walls.inflated(robot.inflation)).min()) > 0
+    pose, statuses, h_min, _ = drive(ctl, start, Goal(-4.0, 0.0), walls, seconds=30.0)
+    assert h_min > 0.0
+    if progress_time > 0:
+        assert pose[0] < -0.3  # backing out of the slot
+    else:
+        assert abs(pose[0]) < 0.05 and abs(pose[1]) < 0.05
