@@ -303,7 +303,7 @@ def test_a_robot_wedged_just_outside_its_margins_backs_out_when_it_makes_no_prog
         [[t, face + 2 * t], [0.6, t], [0.6, t]], [[10, 10]] * 3, [0.0, 0.0, 0.0])
     start = np.array([0.0, 0.0, 0.0])
     assert float(min_pseudo_distance(body_points(start, robot.circle_offsets), walls.inflated(robot.inflation)).min()) > 0
-    pose, statuses, h_min, _ = drive(ctl, start, Goal(-4.0, 0.0), walls, seconds=30.0)
+    pose, _statuses, h_min, _ = drive(ctl, start, Goal(-4.0, 0.0), walls, seconds=30.0)
     assert h_min > 0.0
     if progress_time > 0:
         assert pose[0] < -0.3  # backing out of the slot
