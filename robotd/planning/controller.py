@@ -24,6 +24,7 @@ from .params import ControllerParams
 from .path_blocked import BlockedCheck, crosses, static_rows
 from .plan_runner import InlineRunner, PlanRequest, PlanRunner
 from .safety_filter import SafetyFilter, brake
+from .trail import Trail
 from .types import Command, Diagnostics, Goal, Observation
 from .variants import variant as planner_variant
 
@@ -74,6 +75,8 @@ class Controller:
         self._backing_since: float | None = None  # when backing out of a margin began [s]
         self._progress_at: tuple[FloatArray, float] | None = None  # where and when the robot last made progress
         self._recovering_until = -math.inf  # a no-progress back-out runs until then [s]
+        robot = self.params.robot
+        self.trail = Trail(robot.circle_offsets, max_step=3.0 * robot.v_max * self.params.control_period + 0.1)
 
     @property
     def global_path(self) -> FloatArray:
@@ -91,6 +94,7 @@ class Controller:
 
         pose = np.asarray(obs.pose, dtype=float)
         self._now = float(obs.t)
+        self.trail.add(pose)
         v_c, w_c = (float(x) for x in wheels_to_twist(obs.wheel_speeds, p.robot.half_track))
         self._set_goal(obs.goal)
 
@@ -112,7 +116,7 @@ class Controller:
                 return self._finish(self._brake_command(diag, "waiting for a global plan"), t0, "navigating", diag)
             target = self._path_target(pose, dist_goal)
             if self._no_progress(pose):
-                back = self.local_planner.back_out(pose, v_c, w_c, obs.obstacles)
+                back = self.local_planner.back_out(pose, v_c, w_c, obs.obstacles, self.trail)
                 if back is not None:
                     diag.reason = f"no progress for {p.local.progress_time:g} s: backing out"
                     u_back = twist_to_wheels(back.v, back.omega, p.robot.half_track)
@@ -182,7 +186,7 @@ class Controller:
         elif self._now - self._backing_since > p.local.back_out_time:
             self._backing_since = None
             return None
-        back = self.local_planner.back_out(pose, v_c, w_c, obstacles)
+        back = self.local_planner.back_out(pose, v_c, w_c, obstacles, self.trail)
         if back is None:
             self._backing_since = None
         return back

@@ -26,10 +26,11 @@ from .dynamic_window import (
     sample_window,
     within_wheel_limits,
 )
-from .kinematics import wrap_angle
+from .kinematics import body_points, wrap_angle
 from .mpa import lean_move, minimize
 from .obstacles import FloatArray, ObstacleSet, near
 from .params import ClassicDWAParams, DWAParams, LocalPlannerParams
+from .trail import Trail
 from .variants import variant as planner_variant
 
 _INADMISSIBLE_COST = 1e6
@@ -185,11 +186,16 @@ class LocalPlanner:
         return LocalPlan(v, w, score, traj, len(grid), int(ev.admissible[: len(grid)].sum()), refined,
                          critics=critic_scores, h0=ev.h0)
 
-    def back_out(self, pose: FloatArray, v_c: float, omega_c: float, obstacles: ObstacleSet) -> LocalPlan | None:
+    def back_out(
+        self, pose: FloatArray, v_c: float, omega_c: float, obstacles: ObstacleSet, trail: Trail | None = None
+    ) -> LocalPlan | None:
         """For a robot inside an obstacle's margin that can neither go on nor turn (Nav2's back-up
         recovery): of the backing-up commands of the window (down to -evade_reverse_speed) whose
         held rollouts go deeper into no margin, the one whose rollout ends with the body's H
-        highest; of equals the one turning least, then the fastest. None when every one goes deeper."""
+        highest; of equals the one turning least, then the fastest. With a `trail`, only commands
+        whose rollout keeps every covering circle within `local.back_out_trail_tolerance` of the
+        paths the circles drove, for `back_out_time` (the way the robot came: nothing behind it is
+        seen). None when none is left."""
         robot, dwa = self.robot, self.dwa
         window = dynamic_window(v_c, omega_c, robot, dwa.window_time)
         back = reverse_candidates(window, v_c, robot, dwa, self.local.evade_reverse_speed)
@@ -198,6 +204,11 @@ class LocalPlanner:
             return None
         ev = evaluate_rollouts(pose, back, local_obs, robot, dwa, brake_check=False)
         end = np.where(np.isfinite(ev.t_collision), -np.inf, ev.h[:, -1])
+        if trail is not None:
+            soon = ev.times <= self.local.back_out_time + 1e-9
+            circles = body_points(ev.poses[:, soon], robot.circle_offsets)  # (C, T', B, 2)
+            off = trail.distance(circles).max(axis=(1, 2), initial=0.0) > self.local.back_out_trail_tolerance
+            end[off] = -np.inf
         best = int(np.lexsort((back[:, 0], np.abs(back[:, 1]), -end))[0])
         if not np.isfinite(end[best]):
             return None

@@ -124,6 +124,11 @@ class LocalPlannerParams(_Params):
         description="a robot stalled inside an obstacle's margin, unable to turn, backs out of it (at up to "
         "evade_reverse_speed) for at most this long before planning forwards again [s] (0: never)",
     )
+    back_out_trail_tolerance: float = Field(
+        0.05, gt=0, le=5,
+        description="a back-out keeps each of the body's covering circles within this distance of the paths they "
+        "drove on the way the robot came (its trail: behind the robot nothing is seen) [m]",
+    )
     progress_radius: float = Field(
         0.25, gt=0, le=5, description="the progress checker's radius: a robot navigating that stays within it "
         "for progress_time has made no progress [m]",

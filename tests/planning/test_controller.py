@@ -34,6 +34,17 @@ def drive(ctl, start, goal, obstacles, seconds=60.0, tau=0.05):
     return pose, statuses, h_min, t
 
 
+def arrive(ctl, start, heading, metres=1.0):
+    """Step the controller (no goal) with poses along the last `metres` of a straight approach to
+    `start` in the direction `heading` [rad], the robot turned to start's yaw at the end: the trail
+    the robot left on its way there."""
+    start = np.asarray(start, dtype=float)
+    direction = np.array([math.cos(heading), math.sin(heading)])
+    for i, s in enumerate(np.arange(-metres, 1e-9, 0.05)):
+        xy = start[:2] + s * direction
+        ctl.step(Observation(0.1 * i, np.array([xy[0], xy[1], heading]), np.zeros(2), ObstacleSet.empty(), None))
+
+
 @pytest.mark.parametrize("planner", ["dwa-impa", "dwa-mpa", "classic-dwa"])
 def test_reaches_the_goal_without_touching(planner):
     ctl = Controller(ControllerParams(planner=planner, workspace=(0, 0, 12, 6)))
@@ -279,6 +290,7 @@ def test_a_robot_nosed_into_a_slot_inside_its_margins_backs_out_instead_of_stand
         [[t, face + 2 * t], [0.6, t], [0.6, t]], [[10, 10]] * 3, [0.0, 0.0, 0.0])
     start = np.array([0.0, 0.0, 0.0])
     assert float(min_pseudo_distance(body_points(start, robot.circle_offsets), walls.inflated(robot.inflation)).min()) < 0
+    arrive(ctl, start, 0.0)
     pose, _statuses, h_min, _ = drive(ctl, start, Goal(-4.0, 0.0), walls, seconds=20.0)
     assert h_min > 0.0  # never touched a wall
     if back_out_time > 0:
@@ -287,11 +299,15 @@ def test_a_robot_nosed_into_a_slot_inside_its_margins_backs_out_instead_of_stand
         assert abs(pose[0]) < 0.05 and abs(pose[1]) < 0.05
 
 
-@pytest.mark.parametrize("progress_time", [5.0, 0.0])
-def test_a_robot_wedged_just_outside_its_margins_backs_out_when_it_makes_no_progress(progress_time: float) -> None:
+@pytest.mark.parametrize(("progress_time", "came_from"), [(5.0, "behind"), (0.0, "behind"), (5.0, "nowhere")])
+def test_a_robot_wedged_just_outside_its_margins_backs_out_the_way_it_came_when_it_makes_no_progress(
+    progress_time: float, came_from: str
+) -> None:
     """The slot of the test above, its walls 2 cm beyond the margins: the robot is inside none, so
     the stall back-out does not apply, yet going on and turning either way enter a margin. Without
-    the progress checker (progress_time 0, the control) it stands for good."""
+    the progress checker (progress_time 0, the control) it stands for good. It backs out only
+    along the way it came (its trail): placed there with no trail, backing up would drive the rear
+    where nothing was seen, so it stands."""
     params = ControllerParams(workspace=(-6, -3, 3, 3))
     params = params.model_copy(update={"local": params.local.model_copy(update={"progress_time": progress_time})})
     ctl = Controller(params)
@@ -303,9 +319,11 @@ def test_a_robot_wedged_just_outside_its_margins_backs_out_when_it_makes_no_prog
         [[t, face + 2 * t], [0.6, t], [0.6, t]], [[10, 10]] * 3, [0.0, 0.0, 0.0])
     start = np.array([0.0, 0.0, 0.0])
     assert float(min_pseudo_distance(body_points(start, robot.circle_offsets), walls.inflated(robot.inflation)).min()) > 0
+    if came_from == "behind":
+        arrive(ctl, start, 0.0)
     pose, _statuses, h_min, _ = drive(ctl, start, Goal(-4.0, 0.0), walls, seconds=30.0)
     assert h_min > 0.0
-    if progress_time > 0:
+    if progress_time > 0 and came_from == "behind":
         assert pose[0] < -0.3  # backing out of the slot
     else:
         assert abs(pose[0]) < 0.05 and abs(pose[1]) < 0.05
