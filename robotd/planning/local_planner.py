@@ -26,7 +26,7 @@ from .dynamic_window import (
     sample_window,
     within_wheel_limits,
 )
-from .kinematics import body_points, wrap_angle
+from .kinematics import body_points, rollout, wrap_angle
 from .mpa import lean_move, minimize
 from .obstacles import FloatArray, ObstacleSet, near
 from .params import ClassicDWAParams, DWAParams, LocalPlannerParams
@@ -202,18 +202,26 @@ class LocalPlanner:
         local_obs = self._local_obstacles(pose, obstacles)
         if len(back) == 0 or len(local_obs) == 0:
             return None
+        if trail is not None:
+            back = back[self._on_trail(pose, back, trail)]
+            if len(back) == 0:
+                return None
         ev = evaluate_rollouts(pose, back, local_obs, robot, dwa, brake_check=False)
         end = np.where(np.isfinite(ev.t_collision), -np.inf, ev.h[:, -1])
-        if trail is not None:
-            soon = ev.times <= self.local.back_out_time + 1e-9
-            circles = body_points(ev.poses[:, soon], robot.circle_offsets)  # (C, T', B, 2)
-            off = trail.distance(circles).max(axis=(1, 2), initial=0.0) > self.local.back_out_trail_tolerance
-            end[off] = -np.inf
         best = int(np.lexsort((back[:, 0], np.abs(back[:, 1]), -end))[0])
         if not np.isfinite(end[best]):
             return None
         return LocalPlan(float(back[best, 0]), float(back[best, 1]), -math.inf, ev.poses[best], len(back),
                          int(np.isfinite(end).sum()), False, evasive=True, h0=ev.h0)
+
+    def _on_trail(self, pose: FloatArray, controls: FloatArray, trail: Trail) -> np.ndarray:
+        """(C,) True for the held commands whose rollout keeps every covering circle within
+        `local.back_out_trail_tolerance` of the trail for `local.back_out_time`."""
+        dt = self.dwa.rollout_dt
+        steps = max(1, math.ceil(self.local.back_out_time / dt - 1e-9))
+        poses = rollout(pose, controls, dt, steps)  # (C, steps, 3)
+        circles = body_points(poses, self.robot.circle_offsets)  # (C, steps, B, 2)
+        return trail.distance(circles).max(axis=(1, 2)) <= self.local.back_out_trail_tolerance
 
     def _update_population(self, grid: FloatArray, scores: FloatArray, old: FloatArray | None, moved: FloatArray | None) -> None:
         """Receding MPA: marine memory between the population and its move (both scored in this

@@ -11,6 +11,8 @@ from robotd.planning.params import ControllerParams
 from robotd.planning.plan_runner import ProcessRunner, ThreadRunner
 from robotd.planning.types import Goal, Observation
 
+from .approach import arrive
+
 TWO_CIRCLES = ObstacleSet.circles([[4.0, 2.2], [7.0, 3.8]], [0.6, 0.5])
 
 
@@ -32,17 +34,6 @@ def drive(ctl, start, goal, obstacles, seconds=60.0, tau=0.05):
                 h_min = min(h_min, float(min_pseudo_distance(body_points(pose, ctl.params.robot.circle_offsets), body).min()))
         t += 0.1
     return pose, statuses, h_min, t
-
-
-def arrive(ctl, start, heading, metres=1.0):
-    """Step the controller (no goal) with poses along the last `metres` of a straight approach to
-    `start` in the direction `heading` [rad], the robot turned to start's yaw at the end: the trail
-    the robot left on its way there."""
-    start = np.asarray(start, dtype=float)
-    direction = np.array([math.cos(heading), math.sin(heading)])
-    for i, s in enumerate(np.arange(-metres, 1e-9, 0.05)):
-        xy = start[:2] + s * direction
-        ctl.step(Observation(0.1 * i, np.array([xy[0], xy[1], heading]), np.zeros(2), ObstacleSet.empty(), None))
 
 
 @pytest.mark.parametrize("planner", ["dwa-impa", "dwa-mpa", "classic-dwa"])
