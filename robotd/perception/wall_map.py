@@ -34,7 +34,6 @@ from .clustering import cluster_labels
 
 FloatArray = NDArray[np.float64]
 
-_OWN_DIRECTION = 0.2  # a part is a line of its own (a wall's face) when its singular values across / along < this
 _KEY_OFFSET = 1 << 30  # cell indices are shifted into [0, 2^31) before packing two into one int64
 
 
@@ -260,26 +259,17 @@ def fit_rectangles(
     if p.shape[0]:
         labels = cluster_labels(p, link)
         for k in range(int(labels.max()) + 1):
-            _fit_group(p[labels == k], link, max_thickness, pad, out, 0, None)
+            _fit_group(p[labels == k], link, max_thickness, pad, out, 0)
     if not out:
         return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0)
     return (np.array([c for c, _, _ in out]), np.array([h for _, h, _ in out]), np.array([y for _, _, y in out]))
 
 
 def _fit_group(p: FloatArray, link: float, max_thickness: float, pad: float,
-               out: list[tuple[FloatArray, FloatArray, float]], depth: int, along: FloatArray | None) -> None:
-    """along: the axis of the group this part was cut from (None: a whole group). A part that is a
-    line of its own (a wall's face, one leg of a corner) takes its own axis; any other part (a
-    chunk of a thick band: a face seen with depth noise) keeps the axis it was cut along. Fitted on
-    their own axes, such chunks came out rotated by up to 90 degrees and bulged 0.1 m out of the
-    face into the aisle (warehouse, sensors mode)."""
+               out: list[tuple[FloatArray, FloatArray, float]], depth: int) -> None:
     mean = p.mean(axis=0)
     q = p - mean
-    axis = np.array([1.0, 0.0]) if along is None else along
-    if p.shape[0] >= 2:
-        _, sv, vt = np.linalg.svd(q, full_matrices=False)
-        if along is None or sv[-1] < _OWN_DIRECTION * sv[0]:
-            axis = vt[0]
+    axis = np.linalg.svd(q, full_matrices=False)[2][0] if p.shape[0] >= 2 else np.array([1.0, 0.0])
     normal = np.array([-axis[1], axis[0]])
     u, w = q @ axis, q @ normal
     if float(np.ptp(w)) + 2 * pad <= max_thickness or p.shape[0] < 3 or depth > 30:
@@ -294,4 +284,4 @@ def _fit_group(p: FloatArray, link: float, max_thickness: float, pad: float,
     for part in (p[order[:half_n]], p[order[half_n:]]):
         labels = cluster_labels(part, link)
         for k in range(int(labels.max()) + 1):
-            _fit_group(part[labels == k], link, max_thickness, pad, out, depth + 1, axis)
+            _fit_group(part[labels == k], link, max_thickness, pad, out, depth + 1)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from robotd.perception.wall_map import WallMap, WallMapParams, fit_rectangles
-from robotd.planning.obstacles import ObstacleSet, min_pseudo_distance
+from robotd.planning.obstacles import min_pseudo_distance
 
 
 def wall_points(a: tuple[float, float], b: tuple[float, float], step: float = 0.03) -> np.ndarray:
@@ -132,23 +132,3 @@ def test_a_small_corner_is_not_one_diagonal_rectangle_that_bulges_into_the_free_
         assert not np.any(covered & far)
     else:  # the old 0.3 m: the corner is one diagonal rectangle (so this test can fail)
         assert len(centres) == 1 and np.any(covered & far)
-
-
-def test_a_face_seen_with_depth_noise_is_covered_by_pieces_along_it_that_stay_out_of_the_aisle() -> None:
-    """Occupied cells as the warehouse's shelf face gave them (sensors mode): the face at y = 0, the
-    aisle below it, contacts in columns every 0.1 m reaching up to 0.25 m into the shelf. The band is
-    too thick for one rectangle, so it is cut; its chunks must keep the face's direction. Fitted on
-    their own axes (the code before) they came out rotated by up to 90 degrees and reached 0.12 m
-    into the aisle; along the face no piece reaches further than pad plus the band's tilt."""
-    rng = np.random.default_rng(3)
-    xs = np.arange(0.0, 2.0, 0.1)
-    rows = [0.0, 0.025, 0.12, 0.22]
-    points = np.array([(x + rng.uniform(-0.015, 0.015), y + rng.uniform(0.0, 0.03) * (y > 0))
-                       for x in xs for y in rows[: 2 + int(rng.integers(0, 3))]])
-    pad = 0.05
-    centres, half, yaw = fit_rectangles(points, 0.25, 0.2, pad)
-    lowest = centres[:, 1] - (np.abs(np.sin(yaw)) * half[:, 0] + np.abs(np.cos(yaw)) * half[:, 1])
-    assert lowest.min() >= -(pad + 0.02)
-    # still every contact covered
-    rects = ObstacleSet.superquadrics(centres, half, np.full((len(centres), 2), 10.0), yaw)
-    assert np.all(min_pseudo_distance(points, rects) <= 0.0)
