@@ -70,7 +70,3 @@ class Trail:
         u = np.clip(np.einsum("...sk,sk->...s", rel, ab) / den, 0.0, 1.0)
         d = rel - u[..., None] * ab
         return np.sqrt(np.einsum("...sk,...sk->...s", d, d).min(axis=-1))
-
-    def clear(self) -> None:
-        self._poses.clear()
-        self._last = None
